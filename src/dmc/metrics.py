@@ -1,0 +1,72 @@
+"""Table 2 of the paper and the checks a planner wants, computed from a trajectory.
+
+Sm = Σ_i |φ̇_m(t_i)| and Sr = Σ_i |τ_r(t_i)| over the output samples (the paper sums over
+i = 0 ... t_f, i.e. 1 s samples for its scenario); Υ = ∫ |v_h| dt (eq. 9, trapezoid rule).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from dmc.model import ChaserModel
+from dmc.planner.scenario import Scenario
+from dmc.rollout import free_floating_attitude, joint_state
+from dmc.rotations import rotation_angle
+from dmc.trajectory import Trajectory
+
+
+class Metrics(NamedTuple):
+    """Attributes (SI):
+    Sm: [rad/s] Σ |φ̇_m| over samples; Sm_deg: the same in deg/s; Sr: [N m] Σ |τ_r|;
+    path_length_m: Υ [m]; final_position_error_m: |r_h(t_f) - r_h^des| [m];
+    final_velocity_error_mps: |v_h(t_f) - v_h^des| [m/s]; max_abs_tau_Nm: max |τ_r,k| [N m];
+    max_base_attitude_deviation_rad: the largest base rotation that L = 0 implies for the
+    planned joint rates, integrated on SO(3) [rad]; sample_dt_s: Δt of the sums [s];
+    moving_joints: arm joints (1-based) whose rate ever exceeds 1e-9 rad/s.
+    """
+
+    Sm: float
+    Sm_deg: float
+    Sr: float
+    path_length_m: float
+    final_position_error_m: float
+    final_velocity_error_mps: float
+    max_abs_tau_Nm: float
+    max_base_attitude_deviation_rad: float
+    sample_dt_s: float
+    moving_joints: tuple[int, ...]
+
+    def to_dict(self) -> dict:
+        d = self._asdict()
+        d["moving_joints"] = list(self.moving_joints)
+        return d
+
+
+def base_attitude_deviation(model: ChaserModel, traj: Trajectory) -> np.ndarray:
+    """(N,) [rad] rotation angle of the base implied by momentum conservation (L = 0)."""
+    q, dq = joint_state(traj)
+    R, _ = free_floating_attitude(model, traj.t, q, dq)
+    return rotation_angle(R)
+
+
+def plan_metrics(model: ChaserModel, scenario: Scenario, traj: Trajectory) -> Metrics:
+    """All metrics of a trajectory planned for ``scenario``."""
+    speed = np.linalg.norm(traj.ee_vel, axis=1)
+    Sm = float(np.linalg.norm(traj.dq_arm, axis=1).sum())
+    moving = tuple(int(k) + 1 for k in np.flatnonzero(np.abs(traj.dq_arm).max(axis=0) > 1e-9))
+    return Metrics(
+        Sm=Sm,
+        Sm_deg=float(np.degrees(Sm)),
+        Sr=float(np.linalg.norm(traj.tau_rw, axis=1).sum()),
+        path_length_m=float(np.trapezoid(speed, traj.t)),
+        final_position_error_m=float(np.linalg.norm(traj.ee_pos[-1] - np.asarray(scenario.target))),
+        final_velocity_error_mps=float(
+            np.linalg.norm(traj.ee_vel[-1] - np.asarray(scenario.v_final))
+        ),
+        max_abs_tau_Nm=float(np.abs(traj.tau_rw).max()),
+        max_base_attitude_deviation_rad=float(base_attitude_deviation(model, traj).max()),
+        sample_dt_s=traj.dt,
+        moving_joints=moving,
+    )

@@ -1,0 +1,155 @@
+"""The planning request: every input of a plan, validated where it enters.
+
+All fields are SI: m, m/s, N m, s, rad. ``PAPER_SCENARIO`` is section 5 of the paper.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from dmc.errors import InputError
+from dmc.model import ChaserModel
+
+CASES = ("C1", "C2", "C3", "C4")
+CASE_DESCRIPTIONS = {
+    "C1": "arm joint rates are the decision variables; wheels follow eq. (4)",
+    "C2": "wheel rates are the decision variables; arm follows eq. (3), pseudoinverse",
+    "C3": "wheel rates are the decision variables; arm follows eq. (3), QR basic solution",
+    "C4": "C2 plus the null-space term P_RNS ζ̇ of section 4.2.2",
+}
+
+#: Allowed ranges, (low, high), inclusive; used by validation, the CLI and the dashboard.
+LIMITS = {
+    "target": (-6.0, 6.0),  # m, per component (reachability is checked by the planner)
+    "v_final": (-0.05, 0.05),  # m/s, per component
+    "tau_max": (1e-4, 5.0),  # N m
+    "t_f": (10.0, 1000.0),  # s
+    "n_samples": (11, 2001),
+    "n_knots": (4, 24),
+}
+
+PAPER_Q0_DEG = (-10.0, 20.0, 25.0, -35.0, -160.0, 30.0, 20.0)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One planning request.
+
+    Attributes:
+        case: "C1", "C2", "C3" or "C4" (see ``CASE_DESCRIPTIONS``).
+        target: (3,) [m] r_h^des(t_f), grasp point in the inertial frame (eq. 5).
+        v_final: (3,) [m/s] v_h^des(t_f), end-effector velocity at t_f (eq. 6).
+        tau_max: [N m] wheel torque limit, |τ_r| <= tau_max per wheel (eq. 8).
+        t_f: [s] manoeuvre duration.
+        n_samples: number of uniformly spaced samples from 0 to t_f (Δt = t_f / (n - 1)).
+        n_knots: control points of each cubic-spline rate profile.
+        q0_arm: (7,) [rad] φ_m(t_0); the chaser starts at rest.
+        q0_rw: (3,) [rad] φ_r(t_0).
+    """
+
+    case: str = "C2"
+    target: tuple[float, float, float] = (1.8, -1.8, 1.7)
+    v_final: tuple[float, float, float] = (0.0031, 0.0033, -0.0025)
+    tau_max: float = 0.2
+    t_f: float = 100.0
+    n_samples: int = 101
+    n_knots: int = 8
+    q0_arm: tuple[float, ...] = field(default=tuple(math.radians(a) for a in PAPER_Q0_DEG))
+    q0_rw: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @property
+    def dt(self) -> float:
+        """Δt [s], the sample spacing."""
+        return self.t_f / (self.n_samples - 1)
+
+    def with_(self, **changes: Any) -> Scenario:
+        """A copy with some fields changed (validated again by :func:`check_scenario`)."""
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-JSON form (lists of floats)."""
+        d = asdict(self)
+        for k in ("target", "v_final", "q0_arm", "q0_rw"):
+            d[k] = [float(x) for x in d[k]]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Scenario:
+        """Inverse of :meth:`to_dict`; unknown keys are an error, missing ones take defaults."""
+        if not isinstance(d, dict):
+            raise InputError("scenario", f"expected a JSON object, got {type(d).__name__}")
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise InputError("scenario", f"unknown keys {unknown}; allowed: {sorted(known)}")
+        kw: dict[str, Any] = {}
+        for k, v in d.items():
+            if k in ("target", "v_final", "q0_arm", "q0_rw"):
+                if not isinstance(v, list | tuple):
+                    raise InputError(k, f"expected a list of numbers, got {v!r}")
+                kw[k] = tuple(_num(k, x) for x in v)
+            elif k in ("n_samples", "n_knots"):
+                if not isinstance(v, int) or isinstance(v, bool):
+                    raise InputError(k, f"expected an integer, got {v!r}")
+                kw[k] = v
+            elif k == "case":
+                kw[k] = str(v)
+            else:
+                kw[k] = _num(k, v)
+        return cls(**kw)
+
+
+PAPER_SCENARIO = Scenario()
+
+
+def _num(name: str, x: Any) -> float:
+    if isinstance(x, bool) or not isinstance(x, int | float):
+        raise InputError(name, f"expected a number, got {x!r}")
+    return float(x)
+
+
+def _vec(name: str, v: Any, n: int, lo: float | None = None, hi: float | None = None) -> None:
+    a = np.asarray(v, dtype=float)
+    if a.shape != (n,):
+        raise InputError(name, f"expected {n} numbers, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise InputError(name, f"must be finite, got {a.tolist()}")
+    if lo is not None and hi is not None and (np.any(a < lo) or np.any(a > hi)):
+        raise InputError(name, f"{a.tolist()} is outside the allowed range [{lo}, {hi}] per axis")
+
+
+def check_scenario(s: Scenario, model: ChaserModel) -> Scenario:
+    """Validate every field; raise :class:`InputError` naming the field, value and range."""
+    if s.case not in CASES:
+        raise InputError("case", f"{s.case!r} is not one of {list(CASES)}")
+    _vec("target", s.target, 3, *LIMITS["target"])
+    _vec("v_final", s.v_final, 3, *LIMITS["v_final"])
+    for name in ("tau_max", "t_f"):
+        val = getattr(s, name)
+        lo, hi = LIMITS[name]
+        if not (isinstance(val, int | float) and math.isfinite(val)):
+            raise InputError(name, f"must be a finite number, got {val!r}")
+        if not lo <= val <= hi:
+            raise InputError(name, f"{val} is outside the allowed range [{lo}, {hi}]")
+    for name in ("n_samples", "n_knots"):
+        val = getattr(s, name)
+        lo, hi = LIMITS[name]
+        if not isinstance(val, int) or not lo <= val <= hi:
+            raise InputError(name, f"{val!r} must be an integer in [{lo}, {hi}]")
+    _vec("q0_arm", s.q0_arm, 7)
+    _vec("q0_rw", s.q0_rw, 3)
+    q = np.asarray(s.q0_arm)
+    lo, hi = model.q_lower[model.arm], model.q_upper[model.arm]
+    bad = np.flatnonzero((q < lo) | (q > hi))
+    if bad.size:
+        k = int(bad[0])
+        raise InputError(
+            "q0_arm",
+            f"arm_joint{k + 1} = {math.degrees(q[k]):.2f} deg is outside its limits "
+            f"[{math.degrees(lo[k]):.1f}, {math.degrees(hi[k]):.1f}] deg",
+        )
+    return s
