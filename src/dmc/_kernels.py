@@ -11,10 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-_OPTS = {"cache": True, "nogil": True, "fastmath": False}
 
-
-@njit(**_OPTS)
+@njit(cache=True, nogil=True)
 def _rot(axis, angle, out):  # Rodrigues, axis real unit (3,), angle real/complex
     s = np.sin(angle)
     c = np.cos(angle)
@@ -31,14 +29,14 @@ def _rot(axis, angle, out):  # Rodrigues, axis real unit (3,), angle real/comple
     out[2, 2] = c + z * z * C
 
 
-@njit(**_OPTS)
+@njit(cache=True, nogil=True)
 def _cross(a, b, out):
     out[0] = a[1] * b[2] - a[2] * b[1]
     out[1] = a[2] * b[0] - a[0] * b[2]
     out[2] = a[0] * b[1] - a[1] * b[0]
 
 
-@njit(**_OPTS)
+@njit(cache=True, nogil=True)
 def arm_state(q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
               Ht_bm, J_star, p_ee, r_g):  # fmt: skip
     """One configuration q (7,) -> H̃_bm (3,7), J* (3,7), r_h rel. (3,), r_g rel. (3,)."""
@@ -153,7 +151,7 @@ def arm_state(q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
             J_star[i, k] = tmp[i]
 
 
-@njit(**_OPTS)
+@njit(cache=True, nogil=True)
 def arm_state_batch(Q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w):
     """Batch (B, 7) of :func:`arm_state`."""
     B = Q.shape[0]
@@ -168,7 +166,7 @@ def arm_state_batch(Q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest,
     return Ht, Js, pe, rg
 
 
-@njit(**_OPTS)
+@njit(cache=True, nogil=True)
 def _inv3(A, out):
     a, b, c = A[0, 0], A[0, 1], A[0, 2]
     d, e, f = A[1, 0], A[1, 1], A[1, 2]
@@ -188,7 +186,7 @@ def _inv3(A, out):
     out[2, 2] = (a * e - b * d) / det
 
 
-@njit(**_OPTS)
+@njit(cache=True, nogil=True)
 def arm_rates(Ht_bm, Ht_br, u, z, mode, piv, out):
     """Eq. (3) for one configuration. mode 0: pseudoinverse (+ P_RNS z if z is non-empty),
     mode 1: basic solution on joints ``piv``; result in ``out`` (7,)."""
@@ -241,7 +239,7 @@ def arm_rates(Ht_bm, Ht_br, u, z, mode, piv, out):
         out[k] = acc
 
 
-@njit(**_OPTS)
+@njit(cache=True, nogil=True)
 def rollout_wheels(q0, U, Z, h, mode, piv, Ht_br, Rpj, ppj, axis, mass, com, inertia,
                    p_ee_off, first_rest, w):  # fmt: skip
     """RK4 of φ̇_m = eq. (3)(φ_m, φ̇_r(t), ζ̇(t)) for B copies.

@@ -209,16 +209,18 @@ def _load(path: str) -> ChaserModel:
     inertia = np.zeros((nb, 3, 3))
     lower, upper = np.full(n, -np.inf), np.full(n, np.inf)
     dq_max = np.full(n, np.inf)
-    jnames, meshes = [], []
+    jnames: list[str] = []
+    meshes: list[str] = []
 
-    for b, (lname, j, par_b) in enumerate(order):
+    for b, (lname, j_el, par_b) in enumerate(order):
         parent[b] = par_b
         lel = links[lname]
         mass[b], com[b], inertia[b] = _inertial(path, lname, lel)
         meshes.append(_mesh(lel))
-        if j is None:
+        if j_el is None:
             jnames.append("")
             continue
+        j = j_el
         jname, jtype = j.get("name", ""), j.get("type", "")
         jnames.append(jname)
         Rpj[b], ppj[b] = _origin(path, jname, j.find("origin"))
@@ -277,17 +279,21 @@ def _load(path: str) -> ChaserModel:
         raise ModelError(f"URDF {path}: {EE_LINK!r} must be fixed to the last arm link")
     for b in range(1, nb):
         if b not in arm_b and b != names.index(EE_LINK) and parent[b] != 0:
-            raise ModelError(f"URDF {path}: link {names[b]!r} hangs below the arm or a wheel; "
-                             "only the serial arm, its end effector and the wheels are modelled")
+            raise ModelError(
+                f"URDF {path}: link {names[b]!r} hangs below the arm or a wheel; "
+                "only the serial arm, its end effector and the wheels are modelled"
+            )
     for w in WHEEL_JOINTS:
         b = jnames.index(w)
         ax = axis[b]
-        if np.linalg.norm(com[b]) > 1e-12 or not np.allclose(
-            inertia[b] @ ax, (ax @ inertia[b] @ ax) * ax, atol=1e-12
-        ) or not np.allclose(
-            inertia[b] - (ax @ inertia[b] @ ax) * np.outer(ax, ax),
-            (np.trace(inertia[b]) - ax @ inertia[b] @ ax) / 2 * (np.eye(3) - np.outer(ax, ax)),
-            atol=1e-12,
+        if (
+            np.linalg.norm(com[b]) > 1e-12
+            or not np.allclose(inertia[b] @ ax, (ax @ inertia[b] @ ax) * ax, atol=1e-12)
+            or not np.allclose(
+                inertia[b] - (ax @ inertia[b] @ ax) * np.outer(ax, ax),
+                (np.trace(inertia[b]) - ax @ inertia[b] @ ax) / 2 * (np.eye(3) - np.outer(ax, ax)),
+                atol=1e-12,
+            )
         ):
             raise ModelError(
                 f"URDF {path}: wheel {names[b]!r} must be axisymmetric about its spin axis with "

@@ -21,8 +21,8 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from dmc.kinematics import LinkPoses, com_jacobians, end_effector_jacobian, link_poses
 from dmc import _kernels
+from dmc.kinematics import LinkPoses, com_jacobians, end_effector_jacobian, link_poses
 from dmc.model import ChaserModel
 from dmc.rotations import skew
 
@@ -111,9 +111,10 @@ def base_velocity(mm: MomentumMatrices, omega_b: Array, dq: Array, model: Chaser
     """
     w = model.total_mass
     upper = mm.H_b[..., 0:3, 3:6]  # w r̂_bgᵀ
-    return -(np.einsum("...ij,...j->...i", upper, omega_b) + np.einsum(
-        "...ij,...j->...i", mm.J_P, dq
-    )) / w
+    return (
+        -(np.einsum("...ij,...j->...i", upper, omega_b) + np.einsum("...ij,...j->...i", mm.J_P, dq))
+        / w
+    )
 
 
 def system_momentum(

@@ -51,9 +51,10 @@ def rotation_about_axis(axis: NDArray[np.floating], angle: Array) -> Array:
 
 def rpy_to_matrix(rpy: NDArray[np.floating]) -> NDArray[np.floating]:
     """URDF roll-pitch-yaw [rad] (3,) to a rotation matrix ``Rz(y) @ Ry(p) @ Rx(r)`` (3, 3)."""
-    r, p, y = (float(a) for a in rpy)
+    r, p, y = (np.asarray(float(a)) for a in rpy)
     ex, ey, ez = np.eye(3)
-    return rotation_about_axis(ez, y) @ rotation_about_axis(ey, p) @ rotation_about_axis(ex, r)
+    Rz, Ry, Rx = rotation_about_axis(ez, y), rotation_about_axis(ey, p), rotation_about_axis(ex, r)
+    return np.asarray(Rz @ Ry @ Rx, dtype=float)
 
 
 def exp_so3(omega: NDArray[np.floating]) -> NDArray[np.floating]:
@@ -100,7 +101,12 @@ def wxyz_from_matrix(R: NDArray[np.floating]) -> NDArray[np.floating]:
         t = np.trace(m)
         if t > 0:
             s = 2.0 * np.sqrt(t + 1.0)
-            q = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
+            q = [
+                0.25 * s,
+                (m[2, 1] - m[1, 2]) / s,
+                (m[0, 2] - m[2, 0]) / s,
+                (m[1, 0] - m[0, 1]) / s,
+            ]
         else:
             i = int(np.argmax(np.diag(m)))
             j, k = (i + 1) % 3, (i + 2) % 3

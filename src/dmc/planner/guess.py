@@ -68,15 +68,26 @@ def reach_configuration(
         return dmc_kinematics(model, full(z)).J_star[:, idx]
 
     z0 = np.clip(q0_arm[idx], lo, hi)
-    best = None
+    # damped least squares from q0 (fast, and stays near q0); bounded least squares if it stalls
+    z = z0.copy()
+    for _ in range(100):
+        e = res(z)
+        if np.linalg.norm(e) < 1e-10:
+            break
+        J = jac(z)
+        step = J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(3), -e)
+        n = np.linalg.norm(step)
+        z = np.clip(z + step * min(1.0, 0.3 / max(float(n), 1e-300)), lo, hi)
+    if np.linalg.norm(res(z)) < REACH_TOL:
+        return Reach(full(z), float(np.linalg.norm(res(z))), res(z) + target)
+    best = (z, float(np.linalg.norm(res(z))))
     for start in (z0, 0.5 * (z0 + np.clip(np.zeros_like(z0), lo, hi))):
         sol = least_squares(res, start, jac=jac, bounds=(lo, hi), xtol=1e-12, ftol=1e-12)
         r = float(np.linalg.norm(sol.fun))
-        if best is None or r < best[1]:
+        if r < best[1]:
             best = (sol.x, r)
         if r < REACH_TOL:
             break
-    assert best is not None
     q = full(best[0])
     return Reach(q, best[1], res(best[0]) + target)
 

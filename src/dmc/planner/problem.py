@@ -117,7 +117,10 @@ class Problem:
     def pack(self, controls: list[Array]) -> Array:
         """Inverse of :meth:`control_points` for one x: list of (M, width) -> (nx,)."""
         return np.concatenate(
-            [C[1:].ravel() / SCALE[kind] for C, (kind, _) in zip(controls, self.profiles, strict=True)]
+            [
+                C[1:].ravel() / SCALE[kind]
+                for C, (kind, _) in zip(controls, self.profiles, strict=True)
+            ]
         )
 
     # -- evaluation ----------------------------------------------------------------------
@@ -127,7 +130,9 @@ class Problem:
         key = (x.tobytes(), jacobian)
         if key in self._memo:
             return self._memo[key]
-        if jacobian:
+        if jacobian and self.case == "C1":
+            ev = self._c1_with_jacobian(x)
+        elif jacobian:
             X = x[None, :] + 1j * H_CS * np.eye(len(x))
             obj, eq, ineq = self._outputs(X)
             ev = Evaluation(
@@ -182,6 +187,60 @@ class Problem:
             [1.0 - tau_n, 1.0 + tau_n, (q - lo).reshape(B, -1), (hi - q).reshape(B, -1)], axis=-1
         )
         return obj, eq, ineq
+
+    def _c1_with_jacobian(self, x: Array) -> Evaluation:
+        """C1 exploits that every output at sample i depends on (φ_m(t_i), φ̇_m(t_i)) only:
+        complex steps in the 7 angles per sample (7 N configurations instead of nx N), the
+        linear dependence on the rates exactly, then the chain rule through the spline."""
+        s, model = self.scenario, self.model
+        (C,) = self.control_points(x[None, :])
+        C = C[0]
+        B_t, A_t = _basis_at(self.basis, self.t)
+        dq = B_t @ C
+        q = np.asarray(s.q0_arm) + A_t @ C
+        Q = q[None] + 1j * H_CS * np.eye(7)[:, None, :]  # (7, N, 7)
+        K = dmc_kinematics(model, Q)
+        u_c = wheel_rates_from_arm(K.Ht_bm, K.Ht_br, dq)  # (7, N, 3)
+        v_c = np.einsum("knij,nj->kni", K.J_star, dq)
+        u, v = u_c[0].real, v_c[0].real
+        Du_q = np.moveaxis(u_c.imag / H_CS, 0, -1)  # (N, 3, 7)
+        Dv_q = np.moveaxis(v_c.imag / H_CS, 0, -1)
+        Ht_bm, J_star = K.Ht_bm[0].real, K.J_star[0].real
+        Du_dq = -np.einsum("ij,njk->nik", np.linalg.inv(K.Ht_br[0, 0].real), Ht_bm)
+        Dv_dq = J_star
+        scale = SCALE["arm"]
+        A1, B1 = A_t[:, 1:], B_t[:, 1:]
+
+        def chain(Dq: Array, Ddq: Array) -> Array:  # (N, a, 7) -> (N, a, nx)
+            J = np.einsum("iaj,im->iamj", Dq, A1) + np.einsum("iaj,im->iamj", Ddq, B1)
+            return J.reshape(J.shape[0], J.shape[1], -1) * scale
+
+        Ju, Jv = chain(Du_q, Du_dq), chain(Dv_q, Dv_dq)
+        speed = np.sqrt(np.sum(v * v, axis=-1) + EPS_SPEED**2)
+        w = np.full(len(self.t), s.dt)
+        w[0] = w[-1] = s.dt / 2
+        obj = float(np.sum(w * speed))
+        d_obj = np.einsum("n,ni,nik->k", w / speed, v, Jv)
+        r_g0 = dmc_kinematics(model, np.asarray(s.q0_arm)).r_g_rel
+        pf_c = K.p_ee_rel[:, -1] - K.r_g_rel[:, -1]  # (7, 3)
+        p_f = pf_c[0].real + r_g0
+        Dp = (pf_c.imag / H_CS).T  # (3, 7)
+        Jp = np.einsum("aj,m->amj", Dp, A1[-1]).reshape(3, -1) * scale
+        eq = np.concatenate(
+            [p_f - np.asarray(s.target), (v[-1] - np.asarray(s.v_final)) * VEL_SCALE]
+        )
+        d_eq = np.vstack([Jp, Jv[-1] * VEL_SCALE])
+        Isp = model.wheel_spin_inertia
+        tau = Isp * np.diff(u, axis=0) / s.dt / s.tau_max
+        Jtau = (Isp[None, :, None] * (Ju[1:] - Ju[:-1]) / s.dt / s.tau_max).reshape(-1, self.nx)
+        lo = model.q_lower[model.arm] + JOINT_MARGIN
+        hi = model.q_upper[model.arm] - JOINT_MARGIN
+        Jq = (np.einsum("im,jk->ijmk", A1, np.eye(7)) * scale).reshape(-1, self.nx)
+        ineq = np.concatenate(
+            [1 - tau.ravel(), 1 + tau.ravel(), (q - lo).ravel(), (hi - q).ravel()]
+        )
+        d_ineq = np.vstack([-Jtau, Jtau, Jq, -Jq])
+        return Evaluation(obj, eq, ineq, d_obj, d_eq, d_ineq)
 
     def _rollout(self, blocks: list[Array], t: Array) -> Array:
         """Arm angles (B, len(t), 7) from eq. (3) by RK4 on grid t, for B copies of the profiles."""

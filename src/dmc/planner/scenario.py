@@ -142,14 +142,14 @@ def check_scenario(s: Scenario, model: ChaserModel) -> Scenario:
             raise InputError(name, f"{val!r} must be an integer in [{lo}, {hi}]")
     _vec("q0_arm", s.q0_arm, 7)
     _vec("q0_rw", s.q0_rw, 3)
-    q = np.asarray(s.q0_arm)
-    lo, hi = model.q_lower[model.arm], model.q_upper[model.arm]
-    bad = np.flatnonzero((q < lo) | (q > hi))
+    q0 = np.asarray(s.q0_arm, dtype=float)
+    qlo, qhi = model.q_lower[model.arm], model.q_upper[model.arm]
+    bad = np.flatnonzero((q0 < qlo) | (q0 > qhi))
     if bad.size:
         k = int(bad[0])
         raise InputError(
             "q0_arm",
-            f"arm_joint{k + 1} = {math.degrees(q[k]):.2f} deg is outside its limits "
-            f"[{math.degrees(lo[k]):.1f}, {math.degrees(hi[k]):.1f}] deg",
+            f"arm_joint{k + 1} = {math.degrees(q0[k]):.2f} deg is outside its limits "
+            f"[{math.degrees(qlo[k]):.1f}, {math.degrees(qhi[k]):.1f}] deg",
         )
     return s

@@ -172,9 +172,9 @@ def check_feasible(problem: Problem, traj: Trajectory, m: Metrics, report: Solve
     if tau_excess > TAU_RTOL * s.tau_max:
         raise InfeasiblePlanError(
             "wheel_torque", tau_excess,
-            f"wheel torque limit {s.tau_max:g} N m is too low for t_f = {s.t_f:g} s: the best plan "
-            f"found needs {m.max_abs_tau_Nm:.4g} N m (over by {tau_excess:.3g} N m); raise the "
-            f"limit or the final time{hint}", report,
+            f"wheel torque limit {s.tau_max:g} N m is too low for t_f = {s.t_f:g} s: the closest "
+            f"plan found needs {m.max_abs_tau_Nm:.4g} N m (over by {tau_excess:.3g} N m); raise "
+            f"the limit or the final time{hint}", report,
         )  # fmt: skip
     if joint_excess > JOINT_TOL:
         raise InfeasiblePlanError(
@@ -202,4 +202,6 @@ def plan(model, scenario: Scenario, warm_start: NDArray | None = None, **kw) -> 
 
     t0 = time.perf_counter()
     prob = build_problem(model, scenario, warm_start)
-    return solve(prob, warm_started=warm_start is not None and prob.x0 is not None, t_start=t0, **kw)
+    return solve(
+        prob, warm_started=warm_start is not None and prob.x0 is not None, t_start=t0, **kw
+    )

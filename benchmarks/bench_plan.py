@@ -1,0 +1,52 @@
+"""Planner speed on this machine: cold solves of C1-C4 on the paper's scenario and warm-started
+re-solves after a small target change. Prints median and spread per case.
+
+    python benchmarks/bench_plan.py [--repeats 7]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+from dmc import PAPER_SCENARIO, ChaserModel, plan
+
+
+def _stats(xs: list[float]) -> str:
+    return (f"median {statistics.median(xs):6.3f} s   min {min(xs):6.3f}   max {max(xs):6.3f}"
+            f"   (n={len(xs)})")  # fmt: skip
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--cases", nargs="*", default=["C1", "C2", "C3", "C4"])
+    a = ap.parse_args()
+    model = ChaserModel.from_urdf()
+    plan(model, PAPER_SCENARIO)  # compile / load the numba kernels once
+    rng = np.random.default_rng(0)
+    print(f"paper scenario, t_f = {PAPER_SCENARIO.t_f:g} s, {PAPER_SCENARIO.n_samples} samples, "
+          f"{PAPER_SCENARIO.n_knots} knots per profile")  # fmt: skip
+    for case in a.cases:
+        s = PAPER_SCENARIO.with_(case=case)
+        cold, warm, iters, witers = [], [], [], []
+        for _ in range(a.repeats):
+            t0 = time.perf_counter()
+            res = plan(model, s)
+            cold.append(time.perf_counter() - t0)
+            iters.append(res.report.iterations)
+            target = tuple(np.array(s.target) + rng.uniform(-0.02, 0.02, 3))
+            t0 = time.perf_counter()
+            w = plan(model, s.with_(target=target), warm_start=res.x)
+            warm.append(time.perf_counter() - t0)
+            witers.append(w.report.iterations)
+        print(f"{case} cold : {_stats(cold)}   iterations {statistics.median(iters):.0f}")
+        print(f"{case} warm : {_stats(warm)}   iterations {statistics.median(witers):.0f}"
+              f"   (target moved by up to 2 cm)")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,170 @@
+"""Plotly figures of planned trajectories (the paper's figs. 3-18 and the DMC picture).
+
+Pure functions: (model, {label: trajectory}, scenario) -> ``plotly.graph_objects.Figure``.
+The dashboard shows one plan, the report overlays C1, C2 and C3; both call these.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+import plotly.graph_objects as go
+from plotly.subplots import make_subplots
+
+from dmc.metrics import base_attitude_deviation
+from dmc.model import ChaserModel
+from dmc.momentum import dmc_kinematics
+from dmc.planner.scenario import Scenario
+from dmc.rollout import without_wheels
+from dmc.rotations import matrix_from_wxyz, rotation_angle
+from dmc.trajectory import Trajectory
+
+COLORS = {"C1": "#1f77b4", "C2": "#d62728", "C3": "#2ca02c", "C4": "#9467bd"}
+_AXES = ("x", "y", "z")
+Plans = Mapping[str, Trajectory]
+
+
+def _color(label: str, i: int) -> str:
+    return COLORS.get(label, ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e"][i % 5])
+
+
+def _layout(fig: go.Figure, title: str, height: int) -> go.Figure:
+    fig.update_layout(
+        title={"text": title, "x": 0.01, "font": {"size": 14}},
+        height=height,
+        margin={"l": 55, "r": 15, "t": 45, "b": 35},
+        legend={"orientation": "h", "y": 1.02, "x": 1, "xanchor": "right", "yanchor": "bottom"},
+        template="plotly_white",
+    )
+    return fig
+
+
+def _per_axis(plans: Plans, title: str, field: str, unit: str, targets=None, band=None,
+              names=_AXES, height=520) -> go.Figure:  # fmt: skip
+    n = len(names)
+    fig = make_subplots(rows=n, cols=1, shared_xaxes=True, vertical_spacing=0.04)
+    for i, (label, tr) in enumerate(plans.items()):
+        data = getattr(tr, field)
+        for k in range(n):
+            fig.add_trace(
+                go.Scatter(
+                    x=tr.t, y=data[:, k], name=label, legendgroup=label, showlegend=k == 0,
+                    line={"color": _color(label, i), "width": 2},
+                ),
+                row=k + 1, col=1,
+            )  # fmt: skip
+    for k in range(n):
+        if targets is not None:
+            t_f = max(tr.t[-1] for tr in plans.values())
+            fig.add_trace(
+                go.Scatter(
+                    x=[t_f], y=[targets[k]], mode="markers", name="required at t_f",
+                    legendgroup="target", showlegend=k == 0,
+                    marker={"symbol": "x", "size": 11, "color": "black"},
+                ),
+                row=k + 1, col=1,
+            )  # fmt: skip
+        if band is not None:
+            for sgn in (-1, 1):
+                fig.add_hline(
+                    y=sgn * band, line={"dash": "dash", "color": "#888"}, row=k + 1, col=1
+                )
+        fig.update_yaxes(title_text=f"{names[k]} [{unit}]", row=k + 1, col=1)
+    fig.update_xaxes(title_text="t [s]", row=n, col=1)
+    return _layout(fig, title, height)
+
+
+def end_effector_position(plans: Plans, scenario: Scenario) -> go.Figure:
+    """Figs. 3-5: r_h(t) per axis, with the target marked at t_f."""
+    return _per_axis(plans, "End-effector position r_h (figs. 3-5)", "ee_pos", "m",
+                     targets=scenario.target)  # fmt: skip
+
+
+def end_effector_velocity(plans: Plans, scenario: Scenario) -> go.Figure:
+    """Figs. 6-8: v_h(t) per axis, with the required final velocity marked."""
+    return _per_axis(plans, "End-effector velocity v_h (figs. 6-8)", "ee_vel", "m/s",
+                     targets=scenario.v_final)  # fmt: skip
+
+
+def wheel_torques(plans: Plans, scenario: Scenario) -> go.Figure:
+    """Figs. 9-11: τ_r(t) of eq. (10) per wheel, with the ±τ_max band."""
+    return _per_axis(plans, "Reaction-wheel torques τ_r (figs. 9-11)", "tau_rw", "N m",
+                     band=scenario.tau_max, names=("wheel x", "wheel y", "wheel z"))  # fmt: skip
+
+
+def joint_rates(plans: Plans) -> go.Figure:
+    """Figs. 12-18: φ̇_m1 ... φ̇_m7 [deg/s]."""
+    fig = make_subplots(rows=7, cols=1, shared_xaxes=True, vertical_spacing=0.015)
+    for i, (label, tr) in enumerate(plans.items()):
+        for k in range(7):
+            fig.add_trace(
+                go.Scatter(
+                    x=tr.t, y=np.degrees(tr.dq_arm[:, k]), name=label, legendgroup=label,
+                    showlegend=k == 0, line={"color": _color(label, i), "width": 2},
+                ),
+                row=k + 1, col=1,
+            )  # fmt: skip
+            fig.update_yaxes(title_text=f"φ̇{k + 1}", row=k + 1, col=1)
+    fig.update_xaxes(title_text="t [s]", row=7, col=1)
+    return _layout(fig, "Arm joint rates φ̇_m [deg/s] (figs. 12-18)", 900)
+
+
+def base_attitude(model: ChaserModel, plans: Plans) -> go.Figure:
+    """Base attitude deviation with DMC (≈ 0) and for the same arm path with idle wheels."""
+    fig = go.Figure()
+    for i, (label, tr) in enumerate(plans.items()):
+        c = _color(label, i)
+        dev = base_attitude_deviation(model, tr)
+        fig.add_trace(go.Scatter(x=tr.t, y=np.degrees(dev), name=f"{label} with DMC",
+                                 line={"color": c, "width": 2}))  # fmt: skip
+        ghost = without_wheels(model, tr)
+        ang = rotation_angle(matrix_from_wxyz(ghost.base_wxyz))
+        fig.add_trace(go.Scatter(x=tr.t, y=np.degrees(ang), name=f"{label} wheels idle",
+                                 line={"color": c, "width": 2, "dash": "dot"}))  # fmt: skip
+    fig.update_xaxes(title_text="t [s]")
+    fig.update_yaxes(title_text="base rotation [deg]")
+    return _layout(fig, "Base attitude deviation: DMC vs. the same arm path without wheels", 340)
+
+
+def momentum_split(model: ChaserModel, plans: Plans) -> go.Figure:
+    """Angular momentum held by the arm (H̃_bm φ̇_m) and by the wheels (H̃_br φ̇_r): under DMC
+    they are equal and opposite, so the base holds none."""
+    fig = make_subplots(rows=3, cols=1, shared_xaxes=True, vertical_spacing=0.04)
+    for i, (label, tr) in enumerate(plans.items()):
+        K = dmc_kinematics(model, tr.q_arm)
+        L_arm = np.einsum("nij,nj->ni", K.Ht_bm, tr.dq_arm)
+        L_rw = np.einsum("nij,nj->ni", K.Ht_br, tr.dq_rw)
+        c = _color(label, i)
+        for k in range(3):
+            fig.add_trace(
+                go.Scatter(
+                    x=tr.t,
+                    y=L_arm[:, k],
+                    name=f"{label} arm",
+                    legendgroup=f"{label}a",
+                    showlegend=k == 0,
+                    line={"color": c, "width": 2},
+                ),
+                row=k + 1,
+                col=1,
+            )
+            fig.add_trace(go.Scatter(x=tr.t, y=L_rw[:, k], name=f"{label} wheels",
+                                     legendgroup=f"{label}w", showlegend=k == 0,
+                                     line={"color": c, "width": 2, "dash": "dash"}),
+                          row=k + 1, col=1)  # fmt: skip
+            fig.update_yaxes(title_text=f"L{_AXES[k]} [N m s]", row=k + 1, col=1)
+    fig.update_xaxes(title_text="t [s]", row=3, col=1)
+    return _layout(fig, "Angular momentum: arm vs. wheels (the DMC balance)", 480)
+
+
+def all_figures(model: ChaserModel, plans: Plans, scenario: Scenario) -> dict[str, go.Figure]:
+    """Every figure, keyed by a short name."""
+    return {
+        "position": end_effector_position(plans, scenario),
+        "velocity": end_effector_velocity(plans, scenario),
+        "torque": wheel_torques(plans, scenario),
+        "joint_rates": joint_rates(plans),
+        "attitude": base_attitude(model, plans),
+        "momentum": momentum_split(model, plans),
+    }

@@ -1,0 +1,180 @@
+"""Command line: ``dmc plan`` and ``dmc reproduce`` (see ../shared/contract.md).
+
+Exit codes: 0 success (last stdout line is one JSON object), 2 bad input (names the option and
+its allowed range), 3 no feasible plan (says which constraint and by how much).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import NoReturn
+
+from dmc.errors import DmcError, InfeasiblePlanError, InputError
+from dmc.export import save_plan
+from dmc.model import ChaserModel
+from dmc.planner import CASES, LIMITS, PAPER_SCENARIO, plan
+
+# option -> scenario field (for naming the option in messages)
+_FIELD_OPTION = {
+    "case": "--case", "target": "--target", "v_final": "--vfinal", "tau_max": "--tau-max",
+    "t_f": "--tf", "n_samples": "--samples", "n_knots": "--knots", "q0_arm": "--q0-deg",
+}  # fmt: skip
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:  # exit 2 with the option named, as argparse does
+        self.print_usage(sys.stderr)
+        print(f"dmc: error: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="dmc", description="Reactionless approach trajectories (DMC).")
+    sub = p.add_subparsers(dest="command", required=True)
+    s = PAPER_SCENARIO
+    pl = sub.add_parser("plan", help="plan one trajectory (defaults: the paper's scenario)")
+    pl.add_argument("--case", default=s.case, help=f"one of {', '.join(CASES)} (default {s.case})")
+    pl.add_argument(
+        "--target",
+        nargs=3,
+        type=float,
+        metavar=("X", "Y", "Z"),
+        default=s.target,
+        help=f"grasp point [m], inertial frame (default {list(s.target)})",
+    )
+    pl.add_argument(
+        "--vfinal",
+        nargs=3,
+        type=float,
+        metavar=("VX", "VY", "VZ"),
+        default=s.v_final,
+        help=f"final velocity [m/s] (default {list(s.v_final)})",
+    )
+    pl.add_argument(
+        "--tau-max",
+        type=float,
+        default=s.tau_max,
+        metavar="NM",
+        help=f"wheel torque limit [N m] (default {s.tau_max})",
+    )
+    pl.add_argument(
+        "--tf",
+        type=float,
+        default=s.t_f,
+        metavar="SECONDS",
+        help=f"manoeuvre duration [s] (default {s.t_f:g})",
+    )
+    pl.add_argument(
+        "--samples",
+        type=int,
+        default=s.n_samples,
+        help=f"output samples from 0 to t_f (default {s.n_samples})",
+    )
+    pl.add_argument(
+        "--knots",
+        type=int,
+        default=s.n_knots,
+        help=f"spline control points per rate profile (default {s.n_knots})",
+    )
+    pl.add_argument(
+        "--q0-deg",
+        nargs=7,
+        type=float,
+        metavar="Q",
+        default=None,
+        help="initial arm angles [deg] (default the paper's)",
+    )
+    pl.add_argument(
+        "--out",
+        default="plan.csv",
+        metavar="PATH.csv",
+        help="trajectory CSV to write; its JSON sidecar goes beside it",
+    )
+    rp = sub.add_parser("reproduce", help="rerun the paper's section 5 and write an HTML report")
+    rp.add_argument("--out", default="reproduce", metavar="DIR", help="output folder")
+    return p
+
+
+def _scenario(a: argparse.Namespace):
+    if a.case not in CASES:
+        raise InputError("--case", f"{a.case!r} is not one of {list(CASES)}")
+    checks = [("--target", a.target, LIMITS["target"]), ("--vfinal", a.vfinal, LIMITS["v_final"])]
+    for opt, vals, (lo, hi) in checks:
+        if not all(math.isfinite(v) for v in vals):
+            raise InputError(opt, f"must be finite numbers, got {vals}")
+        if any(v < lo or v > hi for v in vals):
+            raise InputError(opt, f"{vals} is outside the allowed range [{lo}, {hi}] per axis")
+    for opt, val, key in (("--tau-max", a.tau_max, "tau_max"), ("--tf", a.tf, "t_f")):
+        lo, hi = LIMITS[key]
+        if not math.isfinite(val) or not lo <= val <= hi:
+            raise InputError(opt, f"{val} is outside the allowed range [{lo}, {hi}]")
+    kw = {
+        "case": a.case, "target": tuple(a.target), "v_final": tuple(a.vfinal),
+        "tau_max": a.tau_max, "t_f": a.tf, "n_samples": a.samples, "n_knots": a.knots,
+    }  # fmt: skip
+    if a.q0_deg is not None:
+        kw["q0_arm"] = tuple(math.radians(v) for v in a.q0_deg)
+    return PAPER_SCENARIO.with_(**kw)
+
+
+def _cmd_plan(a: argparse.Namespace) -> int:
+    model = ChaserModel.from_urdf()
+    out = Path(a.out)
+    if out.suffix != ".csv":
+        raise InputError("--out", f"{a.out!r} must end in .csv")
+    scenario = _scenario(a)
+    result = plan(model, scenario)
+    save_plan(out, result)
+    m, r = result.metrics, result.report
+    summary = {
+        "case": scenario.case, "status": "solved", "solve_s": round(r.solve_s, 4),
+        "iterations": r.iterations, "Sm": m.Sm, "Sm_deg": m.Sm_deg, "Sr": m.Sr,
+        "path_length_m": m.path_length_m, "final_position_error_m": m.final_position_error_m,
+        "final_velocity_error_mps": m.final_velocity_error_mps, "max_abs_tau_Nm": m.max_abs_tau_Nm,
+        "max_base_attitude_deviation_rad": m.max_base_attitude_deviation_rad,
+        "moving_joints": list(m.moving_joints), "csv": str(out),
+        "json": str(out.with_suffix(".json")),
+    }  # fmt: skip
+    print(f"planned {scenario.case}: path {m.path_length_m:.4f} m, max |tau| "
+          f"{m.max_abs_tau_Nm:.4f} N m, solved in {r.solve_s:.2f} s -> {out}")  # fmt: skip
+    print(json.dumps(summary))
+    return 0
+
+
+def _cmd_reproduce(a: argparse.Namespace) -> int:
+    from dmc.report import write_report
+
+    path = write_report(a.out)
+    print(f"report: {path}")
+    print(json.dumps({"report": str(path)}))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "plan":
+            return _cmd_plan(args)
+        return _cmd_reproduce(args)
+    except InputError as exc:
+        field = exc.field
+        msg = str(exc)
+        if field in _FIELD_OPTION:
+            msg = f"{_FIELD_OPTION[field]}: {msg.split(': ', 1)[1]}"
+        print(f"dmc: error: {msg}", file=sys.stderr)
+        return 2
+    except InfeasiblePlanError as exc:
+        print(f"dmc: no feasible plan ({exc.constraint}, by {exc.violation:.4g}): {exc}",
+              file=sys.stderr)  # fmt: skip
+        return 3
+    except DmcError as exc:
+        print(f"dmc: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,46 @@
+"""Saving plans per the contract: ``NAME.csv`` plus a ``NAME.json`` sidecar that holds the
+scenario (every input, defaults included), the solver report and the metrics, so that a run
+can be repeated from it (:func:`scenario_from_sidecar`)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from dmc import __version__
+from dmc.errors import InputError
+from dmc.planner.scenario import Scenario
+from dmc.planner.solve import PlanResult
+from dmc.trajectory import write_trajectory
+
+
+def sidecar(result: PlanResult) -> dict[str, Any]:
+    """The JSON sidecar of a plan."""
+    return {
+        "format": "dmc-trajectory/1",
+        "dmc_version": __version__,
+        "scenario": result.scenario.to_dict(),
+        "solver": result.report.to_dict(),
+        "metrics": result.metrics.to_dict(),
+        "c3_pivot_joints": None if result.pivots is None else [p + 1 for p in result.pivots],
+        "units": "SI: m, s, kg, rad, N m; inertial frame = base frame at t = 0",
+    }
+
+
+def save_plan(path: str | Path, result: PlanResult) -> Path:
+    """Write the trajectory CSV and its sidecar atomically; returns the CSV path."""
+    return write_trajectory(path, result.trajectory, sidecar(result))
+
+
+def scenario_from_sidecar(data: dict[str, Any] | str) -> Scenario:
+    """The scenario of a sidecar (a dict, JSON text, or a bare scenario object)."""
+    if isinstance(data, str):
+        try:
+            data = json.loads(data)
+        except json.JSONDecodeError as exc:
+            raise InputError("scenario", f"malformed JSON: {exc}") from None
+    if not isinstance(data, dict):
+        raise InputError("scenario", "expected a JSON object")
+    body = data.get("scenario", data)
+    return Scenario.from_dict(body)

@@ -1,0 +1,81 @@
+"""``dmc plan`` and ``dmc reproduce`` as a user runs them (subprocesses)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from dmc.trajectory import COLUMNS
+
+KEYS = (
+    "case status solve_s iterations Sm Sr path_length_m final_position_error_m "
+    "final_velocity_error_mps max_abs_tau_Nm max_base_attitude_deviation_rad csv"
+).split()
+
+
+def run(*args, cwd=None):
+    return subprocess.run(
+        [sys.executable, "-m", "dmc.cli", *args], capture_output=True, text=True, cwd=cwd,
+        timeout=300,
+    )  # fmt: skip
+
+
+def test_plan_defaults_to_paper_scenario(tmp_path):
+    r = run("plan", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    for k in KEYS:
+        assert k in out
+    assert out["case"] == "C2" and out["status"] == "solved"
+    assert out["final_position_error_m"] < 1e-3
+    csv = (tmp_path / out["csv"]).read_text().splitlines()
+    assert csv[0].split(",") == list(COLUMNS)
+    assert len(csv) == 102
+    side = json.loads((tmp_path / "plan.json").read_text())
+    assert side["scenario"]["target"] == [1.8, -1.8, 1.7]
+    assert side["scenario"]["v_final"] == [0.0031, 0.0033, -0.0025]
+
+
+def test_plan_options(tmp_path):
+    r = run("plan", "--case", "C3", "--tau-max", "0.1", "--tf", "120", "--out",
+            str(tmp_path / "c3.csv"))  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["case"] == "C3" and out["max_abs_tau_Nm"] <= 0.1
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (("--tau-max", "-1"), "--tau-max"),
+        (("--case", "C9"), "--case"),
+        (("--target", "nan", "0", "1"), "--target"),
+        (("--tf", "1"), "--tf"),
+        (("--target", "1", "2"), "--target"),
+    ],
+)
+def test_bad_input_exits_2(tmp_path, args, needle):
+    r = run("plan", *args, "--out", str(tmp_path / "x.csv"))
+    assert r.returncode == 2
+    assert needle in r.stderr
+    assert not (tmp_path / "x.csv").exists()
+
+
+def test_infeasible_exits_3_without_writing(tmp_path):
+    r = run("plan", "--target", "4", "-4", "4", "--out", str(tmp_path / "x.csv"))
+    assert r.returncode == 3
+    assert "out of reach" in r.stderr and "m away" in r.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_reproduce_writes_report(tmp_path):
+    r = run("reproduce", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    html = (tmp_path / "report.html").read_text()
+    assert "Table 2" in html and "14.85" in html and "84.1925" in html
+    assert html.count("plotly-graph-div") >= 6
+    for c in ("C1", "C2", "C3"):
+        assert (tmp_path / f"paper_{c}.csv").exists()

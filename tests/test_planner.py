@@ -1,0 +1,179 @@
+"""Planned trajectories meet eqs. (5)-(8), keep the base still (momentum summed link by link
+from finite-differenced poses), and the cases have their defining properties."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dmc import (
+    PAPER_SCENARIO,
+    InfeasiblePlanError,
+    InputError,
+    build_problem,
+    plan,
+)
+from dmc.kinematics import center_of_mass, link_poses
+from dmc.momentum import base_velocity, dmc_kinematics, momentum_matrices
+from dmc.rollout import rollout_wheel_rates
+from dmc.rotations import log_so3
+
+CASES = ("C1", "C2", "C3", "C4")
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_constraints_met(paper_plans, model, case):
+    res = paper_plans[case]
+    tr, s = res.trajectory, res.scenario
+    assert np.linalg.norm(tr.ee_pos[-1] - np.array(s.target)) < 1e-3  # eq. (5)
+    assert np.linalg.norm(tr.ee_vel[-1] - np.array(s.v_final)) < 1e-4  # eq. (6)
+    assert np.all(tr.q_arm >= model.q_lower[:7]) and np.all(tr.q_arm <= model.q_upper[:7])
+    assert np.abs(tr.tau_rw).max() <= s.tau_max * (1 + 1e-9)  # eq. (8)
+    np.testing.assert_array_equal(tr.dq_arm[0], 0)  # starts at rest
+    np.testing.assert_array_equal(tr.tau_rw[0], 0)
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_momentum_from_finite_differenced_link_poses_is_zero(paper_plans, model, case):
+    """Σ m v and Σ I ω + m c × v over all links, velocities by central differences of the
+    sampled link poses (wheels: base rotation plus the differenced wheel angle)."""
+    tr = paper_plans[case].trajectory
+    q = np.hstack([tr.q_arm, np.zeros_like(tr.q_rw)])
+    poses = link_poses(model, q, None, tr.base_pos)
+    dt, mid = tr.dt, slice(1, -1)
+    v = (poses.com[2:] - poses.com[:-2]) / (2 * dt)
+    w = log_so3(poses.R[2:] @ np.swapaxes(poses.R[:-2], -1, -2)) / (2 * dt)
+    spin = (tr.q_rw[2:] - tr.q_rw[:-2]) / (2 * dt)
+    for k, b in enumerate(model.wheel_bodies):
+        w[:, b] += poses.joint_axis[mid][:, 7 + k] * spin[:, k : k + 1]
+    R = poses.R[mid]
+    I_w = R @ model.inertia @ np.swapaxes(R, -1, -2)
+    Lb = np.einsum("nbij,nbj->nbi", I_w, w) + model.mass[:, None] * np.cross(poses.com[mid], v)
+    P = (model.mass[:, None] * v).sum(1)
+    L = Lb.sum(1)
+    L_wheels = Lb[:, list(model.wheel_bodies)].sum(1)
+    scale = np.abs(L_wheels).max()
+    assert scale > 0.5  # the wheels really hold momentum (N m s) ...
+    assert np.abs(L).max() < 1e-3 * scale  # ... and the arm holds the opposite
+    assert np.abs(P).max() < 1e-9
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_centre_of_mass_fixed_and_base_level(paper_plans, model, case):
+    res = paper_plans[case]
+    tr = res.trajectory
+    # base translation of eq. (1): integrate v_b (P = 0, ω_b = 0) and compare with the samples
+    q = np.hstack([tr.q_arm, tr.q_rw])
+    dq = np.hstack([tr.dq_arm, tr.dq_rw])
+    v_b = base_velocity(momentum_matrices(model, q), np.zeros((tr.n, 3)), dq, model)
+    integrated = np.concatenate(
+        [np.zeros((1, 3)), np.cumsum(0.5 * (v_b[1:] + v_b[:-1]) * tr.dt, axis=0)]
+    )
+    np.testing.assert_allclose(tr.base_pos, integrated, atol=5e-5)
+    com = center_of_mass(model, link_poses(model, q, None, tr.base_pos))
+    np.testing.assert_allclose(com - com[0], 0, atol=1e-12)
+    np.testing.assert_array_equal(tr.base_wxyz, np.tile([1.0, 0, 0, 0], (tr.n, 1)))
+    assert res.metrics.max_base_attitude_deviation_rad < 1e-6
+
+
+def test_c3_moves_exactly_three_joints(paper_plans):
+    res = paper_plans["C3"]
+    moving = np.abs(res.trajectory.dq_arm).max(axis=0) > 0
+    assert moving.sum() == 3
+    assert tuple(np.flatnonzero(moving)) == res.pivots
+
+
+def test_c2_arm_rates_are_least_norm(paper_plans, model):
+    tr = paper_plans["C2"].trajectory
+    K = dmc_kinematics(model, tr.q_arm)
+    for i in range(0, tr.n, 7):
+        ref = np.linalg.lstsq(K.Ht_bm[i], -K.Ht_br[i] @ tr.dq_rw[i], rcond=None)[0]
+        np.testing.assert_allclose(tr.dq_arm[i], ref, atol=1e-10)
+
+
+def test_similar_path_lengths_near_the_straight_line(paper_plans):
+    """Table 2: the three cases' paths are within a few percent of each other, and no path is
+    (beyond quadrature error) shorter than the straight segment from start to target."""
+    paths = [paper_plans[c].metrics.path_length_m for c in ("C1", "C2", "C3")]
+    assert (max(paths) - min(paths)) / min(paths) < 0.03
+    tr = paper_plans["C1"].trajectory
+    straight = np.linalg.norm(tr.ee_pos[-1] - tr.ee_pos[0])
+    assert min(paths) > straight * (1 - 1e-3)
+
+
+def test_compiled_rollout_matches_section_4_1_reference(paper_plans, model):
+    """The planner's trajectory equals the plain-Python RK4 of dmc.rollout for the same
+    wheel-rate profile."""
+    for case in ("C2", "C3"):
+        res = paper_plans[case]
+        prob = build_problem(model, res.scenario)
+        (u_fn,) = prob.rate_functions(res.x)
+        inverse = "basic" if case == "C3" else "pinv"
+        ref = rollout_wheel_rates(
+            model, res.trajectory.t, np.array(res.scenario.q0_arm), np.zeros(3), u_fn,
+            inverse, None, res.pivots,
+        )  # fmt: skip
+        np.testing.assert_allclose(res.trajectory.q_arm, ref.q_arm, atol=1e-12)
+        np.testing.assert_allclose(res.trajectory.ee_pos, ref.ee_pos, atol=1e-12)
+
+
+@pytest.mark.parametrize("case", ("C1", "C2", "C3", "C4"))
+def test_problem_is_inspectable_and_gradients_exact(model, case):
+    prob = build_problem(model, PAPER_SCENARIO.with_(case=case, n_knots=5))
+    x = prob.x0 + 0.01 * np.random.default_rng(1).normal(size=prob.nx)
+    ev = prob.evaluate(x, jacobian=True)
+    assert ev.eq.shape == (6,)
+    assert ev.d_eq.shape == (6, prob.nx) and ev.d_ineq.shape == (len(ev.ineq), prob.nx)
+    h = 1e-6
+    for k in range(0, prob.nx, max(1, prob.nx // 5)):
+        e = np.zeros(prob.nx)
+        e[k] = h
+        hi, lo = prob.evaluate(x + e), prob.evaluate(x - e)
+        fd_obj = (hi.objective - lo.objective) / (2 * h)
+        assert ev.d_objective[k] == pytest.approx(fd_obj, rel=1e-5, abs=1e-9)
+        np.testing.assert_allclose(ev.d_eq[:, k], (hi.eq - lo.eq) / (2 * h), rtol=1e-5, atol=1e-7)
+        np.testing.assert_allclose(
+            ev.d_ineq[:, k], (hi.ineq - lo.ineq) / (2 * h), rtol=1e-5, atol=1e-7
+        )
+
+
+def test_warm_start_resolves_a_nearby_target(model, paper_plans):
+    base = paper_plans["C2"]
+    moved = base.scenario.with_(target=(1.82, -1.79, 1.69))
+    res = plan(model, moved, warm_start=base.x)
+    assert res.report.warm_started
+    assert res.metrics.final_position_error_m < 1e-3
+    assert res.report.iterations <= base.report.iterations + 5
+
+
+def test_unreachable_target(model):
+    with pytest.raises(InfeasiblePlanError, match="out of reach") as exc:
+        plan(model, PAPER_SCENARIO.with_(target=(5.0, -5.0, 5.0)))
+    assert exc.value.constraint == "reach"
+    assert exc.value.violation > 3.0
+
+
+def test_torque_limit_too_low(model):
+    with pytest.raises(InfeasiblePlanError, match="too low for t_f") as exc:
+        plan(model, PAPER_SCENARIO.with_(tau_max=0.002))
+    assert exc.value.constraint == "wheel_torque"
+    assert exc.value.report is not None and exc.value.report.iterations > 0
+
+
+@pytest.mark.parametrize(
+    ("changes", "field", "text"),
+    [
+        ({"target": (float("nan"), 0.0, 1.0)}, "target", "finite"),
+        ({"target": (1.0, 2.0)}, "target", "expected 3 numbers"),
+        ({"v_final": (0.5, 0.0, 0.0)}, "v_final", "allowed range"),
+        ({"tau_max": -0.1}, "tau_max", r"allowed range \[0.0001, 5.0\]"),
+        ({"t_f": float("inf")}, "t_f", "finite"),
+        ({"case": "C7"}, "case", "not one of"),
+        ({"n_samples": 3}, "n_samples", "integer in"),
+        ({"q0_arm": (0.0,) * 4 + (3.1,) + (0.0,) * 2}, "q0_arm", "arm_joint5"),
+    ],
+)
+def test_bad_inputs_name_the_field(model, changes, field, text):
+    with pytest.raises(InputError, match=text) as exc:
+        build_problem(model, PAPER_SCENARIO.with_(**changes))
+    assert exc.value.field == field

@@ -1,0 +1,111 @@
+"""The contract's CSV: exact header, full-precision round trip, clear errors on bad files."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from dmc import TrajectoryFileError, read_trajectory
+from dmc.export import save_plan, scenario_from_sidecar
+from dmc.rotations import matrix_from_wxyz, wxyz_from_matrix
+from dmc.trajectory import COLUMNS, Trajectory, parse_trajectory_csv
+
+CONTRACT_HEADER = (
+    "t,base_x,base_y,base_z,base_qw,base_qx,base_qy,base_qz,"
+    + ",".join(f"arm_q{k}" for k in range(1, 8)) + ","
+    + ",".join(f"arm_dq{k}" for k in range(1, 8)) + ","
+    + "rw_q1,rw_q2,rw_q3,rw_dq1,rw_dq2,rw_dq3,rw_tau1,rw_tau2,rw_tau3,"
+    + "ee_x,ee_y,ee_z,ee_vx,ee_vy,ee_vz"
+)  # fmt: skip
+
+finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False, width=64)
+
+
+def _traj(n: int, body: np.ndarray, quats: np.ndarray) -> Trajectory:
+    t = np.linspace(0.0, 10.0, n)
+    table = np.column_stack([t, body[:, :3], quats, body[:, 3:]])
+    return Trajectory.from_table(table)
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(
+    st.integers(2, 12).flatmap(
+        lambda n: st.tuples(
+            st.just(n),
+            arrays(np.float64, (n, len(COLUMNS) - 5), elements=finite),
+            arrays(np.float64, (n, 4), elements=st.floats(-1, 1, allow_nan=False)),
+        )
+    )
+)
+def test_csv_round_trip_is_exact(args):
+    n, body, q = args
+    q = q + np.array([2.0, 0, 0, 0])  # keep away from zero norm
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    tr = _traj(n, body, q)
+    text = tr.to_csv_text()
+    assert text.splitlines()[0] == CONTRACT_HEADER
+    back = parse_trajectory_csv(text)
+    np.testing.assert_array_equal(back.table(), tr.table())
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(arrays(np.float64, (3,), elements=st.floats(-3, 3, allow_nan=False)))
+def test_quaternions_unit_and_round_trip(rv):
+    from dmc.rotations import exp_so3
+
+    R = exp_so3(rv)
+    q = wxyz_from_matrix(R)
+    assert abs(np.linalg.norm(q) - 1) < 1e-12 and q[0] >= 0
+    np.testing.assert_allclose(matrix_from_wxyz(q), R, atol=1e-12)
+
+
+def test_saved_plan_round_trips_with_sidecar(tmp_path, paper_plans):
+    res = paper_plans["C2"]
+    path = save_plan(tmp_path / "run.csv", res)
+    tr, side = read_trajectory(path)
+    np.testing.assert_array_equal(tr.table(), res.trajectory.table())
+    assert side["scenario"] == res.scenario.to_dict()
+    assert scenario_from_sidecar(side) == res.scenario
+    assert side["metrics"]["Sm"] == res.metrics.Sm
+    assert side["solver"]["iterations"] == res.report.iterations
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+
+
+@pytest.mark.parametrize(
+    ("mutate", "message"),
+    [
+        (lambda L: [L[0].replace("arm_q1", "q1"), *L[1:]], "header does not match"),
+        (lambda L: L[:1], "at least 2 samples"),
+        (lambda L: [L[0], L[1].replace("0.0", "abc", 1), *L[2:]], "is not a number"),
+        (lambda L: [L[0], L[1].rsplit(",", 1)[0], *L[2:]], "fields, expected"),
+        (lambda L: [L[0], L[1].replace("0.0", "nan", 1), *L[2:]], "not finite"),
+        (lambda L: [L[0], L[2], L[1], *L[3:]], "uniformly spaced"),
+    ],
+)
+def test_malformed_csv(paper_plans, mutate, message):
+    lines = paper_plans["C2"].trajectory.to_csv_text().splitlines()
+    with pytest.raises(TrajectoryFileError, match=message):
+        parse_trajectory_csv("\n".join(mutate(lines)) + "\n")
+
+
+def test_malformed_sidecar(tmp_path, paper_plans):
+    path = save_plan(tmp_path / "a.csv", paper_plans["C1"])
+    path.with_suffix(".json").write_text("{not json")
+    with pytest.raises(TrajectoryFileError, match="malformed JSON"):
+        read_trajectory(path)
+
+
+def test_scenario_json_errors():
+    from dmc import InputError
+
+    with pytest.raises(InputError, match="unknown keys"):
+        scenario_from_sidecar(json.dumps({"scenario": {"tarrget": [1, 2, 3]}}))
+    with pytest.raises(InputError, match="malformed JSON"):
+        scenario_from_sidecar("{")
+    with pytest.raises(InputError, match="expected a number"):
+        scenario_from_sidecar({"tau_max": "high"})
