@@ -84,12 +84,12 @@ def end_effector_mesh() -> trimesh.Trimesh:
 
 def target_mesh() -> trimesh.Trimesh:
     """Target satellite; its grasp fixture (a handle bar) is at the origin, the body along +x."""
-    body = trimesh.creation.box(extents=[1.2, 1.2, 1.2])
-    body.apply_translation([0.75, 0, 0])
+    body = trimesh.creation.box(extents=[0.8, 0.8, 0.8])
+    body.apply_translation([0.55, 0, 0])
     panels = []
     for s in (-1, 1):
-        p = trimesh.creation.box(extents=[0.8, 2.0, 0.03])
-        p.apply_translation([0.75, s * 1.65, 0])
+        p = trimesh.creation.box(extents=[0.5, 1.1, 0.02])
+        p.apply_translation([0.55, s * 1.0, 0.0])
         panels.append(p)
     handle = trimesh.creation.cylinder(radius=0.025, height=0.3, sections=16)
     handle.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))

@@ -1,0 +1,51 @@
+"""Plotly figures as JSON dicts (built in the worker by ``dmc.charts``), with a time cursor.
+
+viser's plotly handle serialises whatever it is given through ``to_json()``, so the dashboard
+keeps the worker's JSON and only edits the cursor shape, never rebuilding the figure.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from typing import Any
+
+CHART_TITLES = {
+    "torque": "Wheel torques",
+    "joint_rates": "Joint rates",
+    "position": "End effector r_h",
+    "velocity": "End effector v_h",
+    "attitude": "Base attitude",
+    "momentum": "Momentum split",
+}
+
+
+class FigureJson:
+    """A plotly figure dict that viser can send (``to_json``), with a movable time cursor."""
+
+    def __init__(self, fig: dict[str, Any], cursor_t: float | None = None) -> None:
+        self.fig = fig
+        self.cursor_t = cursor_t
+
+    def with_cursor(self, t: float | None) -> FigureJson:
+        return FigureJson(self.fig, t)
+
+    def to_json(self) -> str:
+        fig = self.fig
+        if self.cursor_t is not None:
+            fig = copy.copy(fig)
+            layout = dict(fig.get("layout", {}))
+            shapes = [s for s in layout.get("shapes", []) if s.get("name") != "cursor"]
+            shapes.append({
+                "type": "line", "name": "cursor", "xref": "x", "yref": "paper",
+                "x0": self.cursor_t, "x1": self.cursor_t, "y0": 0, "y1": 1,
+                "line": {"color": "rgba(255,140,40,0.9)", "width": 2},
+            })  # fmt: skip
+            layout["shapes"] = shapes
+            fig["layout"] = layout
+        return json.dumps(fig)
+
+
+def placeholder(title: str) -> FigureJson:
+    return FigureJson({"data": [], "layout": {"title": {"text": f"{title}: solving..."},
+                                              "height": 300}})  # fmt: skip

@@ -1,0 +1,136 @@
+"""``dmc-dashboard``: serve the mission planner's dashboard (see ../shared/contract.md).
+
+    dmc-dashboard [--host 127.0.0.1] [--port 8080] [--light]
+"""
+
+from __future__ import annotations
+
+import argparse
+import errno
+import socket
+import sys
+import threading
+import time
+from typing import Any
+
+import viser
+
+from app.session import Session
+from app.worker import SolveWorker
+from dmc import PAPER_SCENARIO, ChaserModel
+
+
+#: camera position and look-at point [m] of the opening view
+HOME_VIEW = ((-2.5, -7.5, 4.2), (0.9, -1.1, 1.2))
+
+
+class PortInUseError(RuntimeError):
+    pass
+
+
+def _check_port(host: str, port: int) -> None:
+    if port == 0:
+        return
+    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # TIME_WAIT is not "in use"
+        try:
+            s.bind((host, port))
+        except OSError as exc:
+            if exc.errno == errno.EADDRINUSE:
+                raise PortInUseError(
+                    f"port {port} on {host} is already in use; pass --port with a free port"
+                ) from None
+            raise
+
+
+class Dashboard:
+    """The web app: one viser server, one :class:`Session` per browser tab.
+
+    Args:
+        host, port: where to listen (port 0 picks a free one; a taken port is an error).
+        light: no HDRI environment map (fast under software WebGL: tests, old laptops).
+    """
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 8080, light: bool = False) -> None:
+        _check_port(host, port)
+        self.light = light
+        self.model = ChaserModel.from_urdf()
+        self.sessions: dict[int, Session] = {}
+        self._default: dict[str, Any] | None = None
+        self._default_ready = threading.Event()
+        self._prewarm = SolveWorker(self._on_prewarm)
+        self._prewarm.submit("solve", PAPER_SCENARIO.to_dict())
+        self.server = viser.ViserServer(host=host, port=port, label="dmc", verbose=False)
+        if port != 0 and self.server.get_port() != port:
+            self.server.stop()
+            raise PortInUseError(f"port {port} on {host} is already in use")
+        self.server.gui.configure_theme(
+            dark_mode=True, control_width="medium", show_share_button=False,
+            brand_color=(255, 140, 40),
+        )  # fmt: skip
+        self.server.scene.set_up_direction("+z")
+        cam = self.server.initial_camera
+        cam.position, cam.look_at = HOME_VIEW
+        self.server.on_client_connect(self._connect)
+        self.server.on_client_disconnect(self._disconnect)
+
+    @property
+    def url(self) -> str:
+        host = self.server.get_host()
+        return f"http://{host}:{self.server.get_port()}"
+
+    def _on_prewarm(self, msg: dict[str, Any]) -> None:
+        if msg["type"] == "done":
+            self._default = msg
+            self._default_ready.set()
+            threading.Thread(target=self._prewarm.close, daemon=True).start()
+
+    def default_plan(self, timeout: float = 0.0) -> dict[str, Any] | None:
+        """The paper scenario's plan (solved at start-up), if ready within ``timeout`` [s]."""
+        self._default_ready.wait(timeout)
+        return self._default
+
+    def _connect(self, client: viser.ClientHandle) -> None:
+        self.default_plan(timeout=20.0)
+        self.sessions[client.client_id] = Session(self, client)
+
+    def _disconnect(self, client: viser.ClientHandle) -> None:
+        s = self.sessions.pop(client.client_id, None)
+        if s is not None:
+            s.close()
+
+    def stop(self) -> None:
+        for s in list(self.sessions.values()):
+            s.close()
+        self.sessions.clear()
+        self._prewarm.close()
+        self.server.stop()
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="dmc-dashboard", description=__doc__.splitlines()[0])
+    ap.add_argument("--host", default="127.0.0.1", help="interface to listen on (default loopback)")
+    ap.add_argument("--port", type=int, default=8080, help="TCP port (default 8080)")
+    ap.add_argument("--light", action="store_true", help="no HDRI lighting (software WebGL)")
+    a = ap.parse_args(argv)
+    if not 0 <= a.port <= 65535:
+        print(f"dmc-dashboard: error: --port {a.port} is outside 0..65535", file=sys.stderr)
+        return 2
+    try:
+        dash = Dashboard(a.host, a.port, light=a.light)
+    except PortInUseError as exc:
+        print(f"dmc-dashboard: error: {exc}", file=sys.stderr)
+        return 2
+    ready = dash.default_plan(timeout=30.0) is not None
+    print(f"dmc dashboard: {dash.url}  (paper scenario {'solved' if ready else 'solving'}; "
+          "Ctrl-C stops)", flush=True)  # fmt: skip
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        dash.stop()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

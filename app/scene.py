@@ -1,0 +1,185 @@
+"""The 3D scene of one browser tab: chaser (base, arm, wheels), target, paths and arrows.
+
+Meshes are sent once; playback only moves poses (grouped in ``atomic()``). Link poses come
+from the library's forward kinematics (``dmc.kinematics.link_poses``).
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import trimesh
+import viser
+
+from dmc import ChaserModel, Trajectory
+from dmc.kinematics import link_poses
+from dmc.model import ASSETS_DIR
+from dmc.rotations import matrix_from_wxyz, wxyz_from_matrix
+
+COLORS = {
+    "base": (196, 164, 84), "link": (176, 186, 204), "end_effector": (255, 140, 40),
+    "wheel": (40, 190, 200), "stripe": (250, 250, 250), "target": (205, 210, 220),
+    "path": (255, 140, 40), "ghost": (150, 150, 160), "v_des": (60, 200, 90),
+    "v_got": (230, 60, 160), "C1": (31, 119, 180), "C2": (214, 39, 40), "C3": (44, 160, 44),
+}  # fmt: skip
+V_SCALE = 100.0  # velocity arrows: 1 m/s drawn as 100 m
+
+
+@lru_cache(maxsize=32)
+def _mesh(rel: str) -> tuple[np.ndarray, np.ndarray]:
+    m = trimesh.load(Path(ASSETS_DIR) / rel, force="mesh")
+    return np.asarray(m.vertices, dtype=np.float32), np.asarray(m.faces, dtype=np.int32)
+
+
+def _interp(traj: Trajectory, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(q (10,), base position (3,), base rotation (3, 3)) at time t by linear interpolation
+    between samples (attitude: nearest sample; it is constant under DMC)."""
+    t = float(np.clip(t, 0.0, traj.t[-1]))
+    i = min(int(t / traj.dt), traj.n - 2)
+    a = (t - traj.t[i]) / traj.dt
+    q = np.concatenate([traj.q_arm[i] * (1 - a) + traj.q_arm[i + 1] * a,
+                        traj.q_rw[i] * (1 - a) + traj.q_rw[i + 1] * a])  # fmt: skip
+    p = traj.base_pos[i] * (1 - a) + traj.base_pos[i + 1] * a
+    j = i if a < 0.5 else i + 1
+    return q, p, matrix_from_wxyz(traj.base_wxyz[j])
+
+
+class ChaserScene:
+    """Scene nodes of one tab. All methods are safe to call from any thread."""
+
+    def __init__(self, client: viser.ClientHandle, model: ChaserModel) -> None:
+        self.client = client
+        self.model = model
+        sc = client.scene
+        sc.set_up_direction("+z")
+        self._bodies = [b for b in range(model.nb) if model.visual_mesh[b]]
+        self._nodes: dict[int, viser.SceneNodeHandle] = {}
+        self._ghost: dict[int, viser.SceneNodeHandle] = {}
+        for b in self._bodies:
+            name = model.body_names[b]
+            v, f = _mesh(model.visual_mesh[b])
+            kind = "wheel" if name.startswith("rw") else name if name in COLORS else "link"
+            opacity = 0.33 if name == "base" else None
+            self._nodes[b] = sc.add_mesh_simple(
+                f"/chaser/{name}", v, f, color=COLORS[kind], opacity=opacity,
+                side="double" if name == "base" else "front",
+            )  # fmt: skip
+            if kind == "wheel":
+                axis = model.axis[b]
+                radial = np.cross(axis, [0.0, 0.0, 1.0] if abs(axis[2]) < 0.9 else [1.0, 0, 0])
+                sc.add_box(f"/chaser/{name}/stripe", COLORS["stripe"], (0.06, 0.06, 0.06),
+                           position=tuple(0.19 * radial / np.linalg.norm(radial)))  # fmt: skip
+            if name != "base" and not name.startswith("rw"):
+                self._ghost[b] = sc.add_mesh_simple(
+                    f"/ghost/{name}", v, f, color=COLORS["ghost"], opacity=0.35, visible=False
+                )
+        bv, bf = _mesh(model.visual_mesh[0])
+        self._ghost[0] = sc.add_mesh_simple("/ghost/base", bv, bf, color=COLORS["ghost"],
+                                            wireframe=True, visible=False)  # fmt: skip
+        self.base_axes = sc.add_frame("/chaser/base/axes", axes_length=1.9, axes_radius=0.025)
+        tv, tf = _mesh("meshes/target.stl")
+        self.target = sc.add_mesh_simple("/target", tv, tf, color=COLORS["target"])
+        self.target_label = sc.add_label("/target/label", "grasp point", position=(0, 0, 0.25))
+        self.gizmo = sc.add_transform_controls(
+            "/target_gizmo", scale=0.7, disable_rotations=True, depth_test=False
+        )
+        self.path = sc.add_line_segments("/paths/plan", np.zeros((1, 2, 3)), COLORS["path"],
+                                         thickness=0.02)  # fmt: skip
+        self.ghost_path = sc.add_line_segments("/paths/ghost", np.zeros((1, 2, 3)),
+                                               COLORS["ghost"], thickness=0.015, visible=False)
+        self.compare_paths: dict[str, viser.SceneNodeHandle] = {}
+        self.v_des = sc.add_line_segments("/arrows/v_des", np.zeros((1, 2, 3)), COLORS["v_des"],
+                                          thickness=0.03)  # fmt: skip
+        self.v_got = sc.add_line_segments("/arrows/v_got", np.zeros((1, 2, 3)), COLORS["v_got"],
+                                          thickness=0.018)  # fmt: skip
+        self.v_label = sc.add_label("/arrows/label", "", font_screen_scale=0.8)
+        self.traj: Trajectory | None = None
+        self.ghost_traj: Trajectory | None = None
+        self.show_ghost = False
+
+    # -- scenario-level geometry ---------------------------------------------------------
+    def set_target(self, target: np.ndarray, move_gizmo: bool = True) -> None:
+        target = np.asarray(target, dtype=float)
+        yaw = math.atan2(target[1], target[0])
+        c, s = math.cos(yaw / 2), math.sin(yaw / 2)
+        with self.client.atomic():
+            self.target.position = tuple(target)
+            self.target.wxyz = (c, 0.0, 0.0, s)
+            if move_gizmo:
+                self.gizmo.position = tuple(target)
+
+    def set_plan(self, traj: Trajectory, ghost: Trajectory | None, v_final: np.ndarray) -> None:
+        """Show a new plan: its end-effector path, the velocity arrows, and frame 0."""
+        self.traj, self.ghost_traj = traj, ghost
+        pts = traj.ee_pos
+        seg = np.stack([pts[:-1], pts[1:]], axis=1)
+        tip = pts[-1]
+        with self.client.atomic():
+            self.path.points = seg
+            if ghost is not None:
+                g = ghost.ee_pos
+                self.ghost_path.points = np.stack([g[:-1], g[1:]], axis=1)
+            self.v_des.points = np.array([[tip, tip + V_SCALE * np.asarray(v_final)]])
+            self.v_got.points = np.array([[tip, tip + V_SCALE * traj.ee_vel[-1]]])
+            self.v_label.position = tuple(tip + V_SCALE * np.asarray(v_final) + [0, 0, 0.08])
+            self.v_label.text = "final velocity ×100 s: green requested, pink planned"
+        self.show_frame(0.0)
+
+    def set_ghost_visible(self, on: bool) -> None:
+        self.show_ghost = on
+        with self.client.atomic():
+            for h in self._ghost.values():
+                h.visible = on
+            self.ghost_path.visible = on
+        if self.traj is not None:
+            self.show_frame(self._t)
+
+    def set_compare_paths(self, paths: dict[str, np.ndarray] | None) -> None:
+        with self.client.atomic():
+            for h in self.compare_paths.values():
+                h.remove()
+            self.compare_paths = {}
+            for case, pts in (paths or {}).items():
+                self.compare_paths[case] = self.client.scene.add_line_segments(
+                    f"/paths/compare_{case}", np.stack([pts[:-1], pts[1:]], axis=1),
+                    COLORS[case], thickness=0.015,
+                )  # fmt: skip
+
+    def set_clean(self, clean: bool) -> None:
+        """Presentation mode: hide the editing aids."""
+        with self.client.atomic():
+            self.gizmo.visible = not clean
+            self.v_label.visible = not clean
+            self.target_label.visible = not clean
+
+    # -- playback ------------------------------------------------------------------------
+    _t = 0.0
+
+    def show_frame(self, t: float) -> None:
+        """Move every body to its planned pose at time t [s] (and the ghost if shown)."""
+        if self.traj is None:
+            return
+        self._t = t
+        q, p, R = _interp(self.traj, t)
+        poses = link_poses(self.model, q, R, p)
+        ghost = None
+        if self.show_ghost and self.ghost_traj is not None:
+            gq, gp, gR = _interp(self.ghost_traj, t)
+            ghost = link_poses(self.model, gq, gR, gp)
+        wxyz = wxyz_from_matrix(poses.R)
+        with self.client.atomic():
+            for b, h in self._nodes.items():
+                h.position = tuple(poses.p[b])
+                h.wxyz = tuple(wxyz[b])
+            if ghost is not None:
+                gw = wxyz_from_matrix(ghost.R)
+                for b, h in self._ghost.items():
+                    h.position = tuple(ghost.p[b])
+                    h.wxyz = tuple(gw[b])
+
+    def body_position(self, name: str) -> np.ndarray:
+        """Current world position of a body's scene node (for tests)."""
+        return np.asarray(self._nodes[self.model.body(name)].position)

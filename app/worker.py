@@ -1,0 +1,231 @@
+"""Solves run in a separate process, one per browser tab.
+
+The page never waits on a solve: requests go down a pipe, progress and results come back on a
+reader thread. The newest request wins: the worker skips queued requests that are already
+stale and its progress callback stops a solve as soon as a newer request (or a cancel) arrives.
+A worker that dies, or does not stop when asked, is killed and replaced; the owner is told.
+"""
+
+from __future__ import annotations
+
+import itertools
+import multiprocessing as mp
+import threading
+import time
+import traceback
+from collections.abc import Callable
+from multiprocessing.connection import Connection
+from typing import Any
+
+Message = dict[str, Any]
+
+#: Seconds a solve may ignore a cancel before the worker is killed and replaced.
+KILL_AFTER_S = 3.0
+
+
+def _serve(conn: Connection, latest: Any) -> None:  # runs in the child process
+    import json
+
+    import numpy as np
+
+    from dmc import (
+        PAPER_SCENARIO,
+        CancelledError,
+        ChaserModel,
+        DmcError,
+        InfeasiblePlanError,
+        InputError,
+        Scenario,
+        plan,
+    )
+    from dmc.charts import all_figures
+    from dmc.export import sidecar
+    from dmc.rollout import without_wheels
+
+    model = ChaserModel.from_urdf()
+    plan(model, PAPER_SCENARIO)  # load the compiled kernels before the first request
+    conn.send({"type": "ready"})
+
+    def solve_one(rid: int, sc: dict, warm: list | None, want_figures: bool) -> Message:
+        t0 = time.perf_counter()
+
+        def progress(p) -> bool:
+            conn.send({"type": "progress", "id": rid, "iteration": p.iteration,
+                       "objective": p.objective, "violation": p.violation,
+                       "elapsed_s": time.perf_counter() - t0})  # fmt: skip
+            return latest.value == rid
+
+        scenario = Scenario.from_dict(sc)
+        x0 = None if warm is None else np.asarray(warm, dtype=float)
+        res = plan(model, scenario, warm_start=x0, progress=progress)
+        out: Message = {
+            "type": "done", "id": rid, "scenario": scenario.to_dict(),
+            "table": res.trajectory.table(), "metrics": res.metrics.to_dict(),
+            "report": res.report.to_dict(), "x": res.x.tolist(),
+            "pivots": None if res.pivots is None else list(res.pivots),
+            "sidecar": sidecar(res),
+        }  # fmt: skip
+        if want_figures:
+            out["ghost"] = without_wheels(model, res.trajectory).table()
+            figs = all_figures(model, {scenario.case: res.trajectory}, scenario)
+            out["figures"] = {k: json.loads(f.to_json()) for k, f in figs.items()}
+        out["total_s"] = time.perf_counter() - t0
+        return out
+
+    while True:
+        try:
+            msg = conn.recv()
+        except EOFError:
+            return
+        while conn.poll():  # only the newest request matters
+            newer = conn.recv()
+            if msg.get("type") == "solve":
+                conn.send({"type": "cancelled", "id": msg["id"], "stale": True})
+            msg = newer
+        kind, rid = msg.get("type"), msg.get("id")
+        if kind == "stop":
+            return
+        if kind == "crash":  # test hook: die like a segfaulting solver would
+            import os
+
+            os._exit(17)
+        if kind not in ("solve", "compare"):
+            continue
+        if latest.value != rid:
+            conn.send({"type": "cancelled", "id": rid, "stale": True})
+            continue
+        try:
+            if kind == "solve":
+                conn.send(solve_one(rid, msg["scenario"], msg.get("warm"), True))
+            else:
+                rows = {}
+                for case in ("C1", "C2", "C3"):
+                    sc = dict(msg["scenario"], case=case)
+                    r = solve_one(rid, sc, None, False)
+                    rows[case] = {"metrics": r["metrics"], "report": r["report"],
+                                  "ee": r["table"][:, -6:-3]}  # fmt: skip
+                conn.send({"type": "compared", "id": rid, "rows": rows})
+        except CancelledError:
+            conn.send({"type": "cancelled", "id": rid, "stale": False})
+        except InfeasiblePlanError as e:
+            conn.send({"type": "infeasible", "id": rid, "constraint": e.constraint,
+                       "violation": e.violation, "message": str(e)})  # fmt: skip
+        except InputError as e:
+            conn.send({"type": "invalid", "id": rid, "field": e.field, "message": str(e)})
+        except DmcError as e:
+            conn.send({"type": "error", "id": rid, "message": str(e)})
+        except Exception as e:  # a bug must not take the worker down silently
+            conn.send({"type": "error", "id": rid, "message": f"{type(e).__name__}: {e}",
+                       "traceback": traceback.format_exc()})  # fmt: skip
+
+
+class SolveWorker:
+    """A solver process for one owner (a browser tab).
+
+    Args:
+        on_message: called on a background thread with every message from the worker
+            (``progress``, ``done``, ``compared``, ``infeasible``, ``invalid``, ``error``,
+            ``cancelled``) and with ``{"type": "restarted", "reason": ...}`` after a
+            replacement.
+    """
+
+    _ids = itertools.count(1)
+
+    def __init__(self, on_message: Callable[[Message], None]) -> None:
+        self._on_message = on_message
+        self._ctx = mp.get_context("spawn")
+        self._latest = self._ctx.Value("q", 0)
+        self._lock = threading.Lock()
+        self._closed = False
+        self._busy_since: float | None = None
+        self.ready = threading.Event()
+        self.restarts = 0
+        self._start()
+
+    # -- process management -------------------------------------------------------------
+    def _start(self) -> None:
+        parent, child = self._ctx.Pipe()
+        self._conn = parent
+        self.ready.clear()
+        self._proc = self._ctx.Process(target=_serve, args=(child, self._latest), daemon=True)
+        self._proc.start()
+        child.close()
+        threading.Thread(target=self._read, args=(parent, self._proc), daemon=True).start()
+
+    def _read(self, conn: Connection, proc: Any) -> None:
+        while True:
+            try:
+                msg = conn.recv()
+            except (EOFError, OSError):
+                break
+            if msg.get("type") == "ready":
+                self.ready.set()
+                continue
+            if msg.get("type") in ("done", "compared", "infeasible", "invalid", "error",
+                                   "cancelled"):  # fmt: skip
+                self._busy_since = None
+            self._on_message(msg)
+        with self._lock:
+            if self._closed or proc is not self._proc:
+                return
+            code = proc.exitcode
+            self._replace(f"the solver process exited (code {code})")
+
+    def _replace(self, reason: str) -> None:
+        """Kill the current process (if alive) and start a fresh one. Caller holds the lock."""
+        old = self._proc
+        if old.is_alive():
+            old.kill()
+        old.join(timeout=2)
+        self.restarts += 1
+        self._busy_since = None
+        self._start()
+        self._on_message({"type": "restarted", "reason": reason})
+
+    @property
+    def pid(self) -> int | None:
+        return self._proc.pid
+
+    # -- requests -----------------------------------------------------------------------
+    def submit(self, kind: str, scenario: dict, warm: list | None = None) -> int:
+        """Queue a ``solve`` or ``compare`` request; returns its id. Older requests go stale."""
+        rid = next(self._ids)
+        with self._lock:
+            self._latest.value = rid
+            self._busy_since = time.monotonic()
+            try:
+                self._conn.send({"type": kind, "id": rid, "scenario": scenario, "warm": warm})
+            except (BrokenPipeError, OSError):
+                self._replace("the solver process was gone")
+                self._latest.value = rid
+                self._conn.send({"type": kind, "id": rid, "scenario": scenario, "warm": warm})
+        return rid
+
+    def cancel(self) -> None:
+        """Stop the running solve; kill the worker if it does not stop in time."""
+        with self._lock:
+            self._latest.value = -1
+            since = self._busy_since
+        if since is not None:
+            threading.Thread(target=self._kill_if_stuck, args=(since,), daemon=True).start()
+
+    def _kill_if_stuck(self, since: float) -> None:
+        time.sleep(KILL_AFTER_S)
+        with self._lock:
+            if not self._closed and self._busy_since == since:
+                self._replace("the solve did not stop when cancelled")
+
+    def crash_for_test(self) -> None:
+        with self._lock:
+            self._conn.send({"type": "crash"})
+
+    def close(self) -> None:
+        with self._lock:
+            self._closed = True
+            try:
+                self._conn.send({"type": "stop"})
+            except (BrokenPipeError, OSError):
+                pass
+            self._proc.join(timeout=1)
+            if self._proc.is_alive():
+                self._proc.kill()
