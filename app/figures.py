@@ -27,6 +27,17 @@ class FigureJson:
         self.fig = fig
         self.cursor_t = cursor_t
 
+    @classmethod
+    def compact(cls, fig: dict[str, Any]) -> FigureJson:
+        """The library's figure, laid out for the side panel: no title (the tab names it),
+        tight margins, legend underneath."""
+        layout = dict(fig.get("layout", {}))
+        layout.pop("title", None)
+        layout["margin"] = {"l": 50, "r": 8, "t": 8, "b": 40}
+        layout["legend"] = {"orientation": "h", "y": -0.12, "x": 0, "font": {"size": 10}}
+        layout["font"] = {"size": 10}
+        return cls(dict(fig, layout=layout))
+
     def with_cursor(self, t: float | None) -> FigureJson:
         return FigureJson(self.fig, t)
 
@@ -36,16 +47,25 @@ class FigureJson:
             fig = copy.copy(fig)
             layout = dict(fig.get("layout", {}))
             shapes = [s for s in layout.get("shapes", []) if s.get("name") != "cursor"]
-            shapes.append({
-                "type": "line", "name": "cursor", "xref": "x", "yref": "paper",
-                "x0": self.cursor_t, "x1": self.cursor_t, "y0": 0, "y1": 1,
-                "line": {"color": "rgba(255,140,40,0.9)", "width": 2},
-            })  # fmt: skip
+            shapes.append(
+                {
+                    "type": "line",
+                    "name": "cursor",
+                    "xref": "x",
+                    "yref": "paper",
+                    "x0": self.cursor_t,
+                    "x1": self.cursor_t,
+                    "y0": 0,
+                    "y1": 1,
+                    "line": {"color": "rgba(255,140,40,0.9)", "width": 2},
+                }
+            )
             layout["shapes"] = shapes
             fig["layout"] = layout
         return json.dumps(fig)
 
 
 def placeholder(title: str) -> FigureJson:
-    return FigureJson({"data": [], "layout": {"title": {"text": f"{title}: solving..."},
-                                              "height": 300}})  # fmt: skip
+    return FigureJson(
+        {"data": [], "layout": {"title": {"text": f"{title}: solving..."}, "height": 300}}
+    )

@@ -1,6 +1,6 @@
 """``dmc-dashboard``: serve the mission planner's dashboard (see ../shared/contract.md).
 
-    dmc-dashboard [--host 127.0.0.1] [--port 8080] [--light]
+dmc-dashboard [--host 127.0.0.1] [--port 8080] [--light]
 """
 
 from __future__ import annotations
@@ -19,9 +19,8 @@ from app.session import Session
 from app.worker import SolveWorker
 from dmc import PAPER_SCENARIO, ChaserModel
 
-
 #: camera position and look-at point [m] of the opening view
-HOME_VIEW = ((-2.5, -7.5, 4.2), (0.9, -1.1, 1.2))
+HOME_VIEW = ((-1.2, -6.4, 3.6), (1.1, -1.3, 1.3))
 
 
 class PortInUseError(RuntimeError):
@@ -65,9 +64,11 @@ class Dashboard:
             self.server.stop()
             raise PortInUseError(f"port {port} on {host} is already in use")
         self.server.gui.configure_theme(
-            dark_mode=True, control_width="medium", show_share_button=False,
+            dark_mode=True,
+            control_width="large",
+            show_share_button=False,
             brand_color=(255, 140, 40),
-        )  # fmt: skip
+        )
         self.server.scene.set_up_direction("+z")
         cam = self.server.initial_camera
         cam.position, cam.look_at = HOME_VIEW
@@ -122,8 +123,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"dmc-dashboard: error: {exc}", file=sys.stderr)
         return 2
     ready = dash.default_plan(timeout=30.0) is not None
-    print(f"dmc dashboard: {dash.url}  (paper scenario {'solved' if ready else 'solving'}; "
-          "Ctrl-C stops)", flush=True)  # fmt: skip
+    print(
+        f"dmc dashboard: {dash.url}  (paper scenario {'solved' if ready else 'solving'}; "
+        "Ctrl-C stops)",
+        flush=True,
+    )
     try:
         while True:
             time.sleep(3600)

@@ -20,17 +20,27 @@ from dmc.model import ASSETS_DIR
 from dmc.rotations import matrix_from_wxyz, wxyz_from_matrix
 
 COLORS = {
-    "base": (196, 164, 84), "link": (176, 186, 204), "end_effector": (255, 140, 40),
-    "wheel": (40, 190, 200), "stripe": (250, 250, 250), "target": (205, 210, 220),
-    "path": (255, 140, 40), "ghost": (150, 150, 160), "v_des": (60, 200, 90),
-    "v_got": (230, 60, 160), "C1": (31, 119, 180), "C2": (214, 39, 40), "C3": (44, 160, 44),
-}  # fmt: skip
+    "base": (196, 164, 84),
+    "link": (176, 186, 204),
+    "end_effector": (255, 140, 40),
+    "wheel": (40, 190, 200),
+    "stripe": (250, 250, 250),
+    "target": (205, 210, 220),
+    "path": (255, 196, 0),
+    "ghost": (150, 150, 160),
+    "v_des": (60, 200, 90),
+    "v_got": (230, 60, 160),
+    "C1": (31, 119, 180),
+    "C2": (214, 39, 40),
+    "C3": (44, 160, 44),
+}
 V_SCALE = 100.0  # velocity arrows: 1 m/s drawn as 100 m
 
 
 @lru_cache(maxsize=32)
 def _mesh(rel: str) -> tuple[np.ndarray, np.ndarray]:
     m = trimesh.load(Path(ASSETS_DIR) / rel, force="mesh")
+    assert isinstance(m, trimesh.Trimesh)
     return np.asarray(m.vertices, dtype=np.float32), np.asarray(m.faces, dtype=np.int32)
 
 
@@ -40,8 +50,12 @@ def _interp(traj: Trajectory, t: float) -> tuple[np.ndarray, np.ndarray, np.ndar
     t = float(np.clip(t, 0.0, traj.t[-1]))
     i = min(int(t / traj.dt), traj.n - 2)
     a = (t - traj.t[i]) / traj.dt
-    q = np.concatenate([traj.q_arm[i] * (1 - a) + traj.q_arm[i + 1] * a,
-                        traj.q_rw[i] * (1 - a) + traj.q_rw[i + 1] * a])  # fmt: skip
+    q = np.concatenate(
+        [
+            traj.q_arm[i] * (1 - a) + traj.q_arm[i + 1] * a,
+            traj.q_rw[i] * (1 - a) + traj.q_rw[i + 1] * a,
+        ]
+    )
     p = traj.base_pos[i] * (1 - a) + traj.base_pos[i + 1] * a
     j = i if a < 0.5 else i + 1
     return q, p, matrix_from_wxyz(traj.base_wxyz[j])
@@ -64,21 +78,30 @@ class ChaserScene:
             kind = "wheel" if name.startswith("rw") else name if name in COLORS else "link"
             opacity = 0.33 if name == "base" else None
             self._nodes[b] = sc.add_mesh_simple(
-                f"/chaser/{name}", v, f, color=COLORS[kind], opacity=opacity,
+                f"/chaser/{name}",
+                v,
+                f,
+                color=COLORS[kind],
+                opacity=opacity,
                 side="double" if name == "base" else "front",
-            )  # fmt: skip
+            )
             if kind == "wheel":
                 axis = model.axis[b]
                 radial = np.cross(axis, [0.0, 0.0, 1.0] if abs(axis[2]) < 0.9 else [1.0, 0, 0])
-                sc.add_box(f"/chaser/{name}/stripe", COLORS["stripe"], (0.06, 0.06, 0.06),
-                           position=tuple(0.19 * radial / np.linalg.norm(radial)))  # fmt: skip
+                sc.add_box(
+                    f"/chaser/{name}/stripe",
+                    COLORS["stripe"],
+                    (0.06, 0.06, 0.06),
+                    position=tuple(0.19 * radial / np.linalg.norm(radial)),
+                )
             if name != "base" and not name.startswith("rw"):
                 self._ghost[b] = sc.add_mesh_simple(
                     f"/ghost/{name}", v, f, color=COLORS["ghost"], opacity=0.35, visible=False
                 )
         bv, bf = _mesh(model.visual_mesh[0])
-        self._ghost[0] = sc.add_mesh_simple("/ghost/base", bv, bf, color=COLORS["ghost"],
-                                            wireframe=True, visible=False)  # fmt: skip
+        self._ghost[0] = sc.add_mesh_simple(
+            "/ghost/base", bv, bf, color=COLORS["ghost"], wireframe=True, visible=False
+        )
         self.base_axes = sc.add_frame("/chaser/base/axes", axes_length=1.9, axes_radius=0.025)
         tv, tf = _mesh("meshes/target.stl")
         self.target = sc.add_mesh_simple("/target", tv, tf, color=COLORS["target"])
@@ -86,16 +109,12 @@ class ChaserScene:
         self.gizmo = sc.add_transform_controls(
             "/target_gizmo", scale=0.7, disable_rotations=True, depth_test=False
         )
-        self.path = sc.add_line_segments("/paths/plan", np.zeros((1, 2, 3)), COLORS["path"],
-                                         thickness=0.02)  # fmt: skip
-        self.ghost_path = sc.add_line_segments("/paths/ghost", np.zeros((1, 2, 3)),
-                                               COLORS["ghost"], thickness=0.015, visible=False)
+        self.path: viser.SceneNodeHandle | None = None
+        self.ghost_path: viser.SceneNodeHandle | None = None
+        self.arrows: viser.SceneNodeHandle | None = None
         self.compare_paths: dict[str, viser.SceneNodeHandle] = {}
-        self.v_des = sc.add_line_segments("/arrows/v_des", np.zeros((1, 2, 3)), COLORS["v_des"],
-                                          thickness=0.03)  # fmt: skip
-        self.v_got = sc.add_line_segments("/arrows/v_got", np.zeros((1, 2, 3)), COLORS["v_got"],
-                                          thickness=0.018)  # fmt: skip
         self.v_label = sc.add_label("/arrows/label", "", font_screen_scale=0.8)
+        self.ghost_label = sc.add_label("/ghost/label", "", position=(0, 0, 1.9), visible=False)
         self.traj: Trajectory | None = None
         self.ghost_traj: Trajectory | None = None
         self.show_ghost = False
@@ -114,18 +133,38 @@ class ChaserScene:
     def set_plan(self, traj: Trajectory, ghost: Trajectory | None, v_final: np.ndarray) -> None:
         """Show a new plan: its end-effector path, the velocity arrows, and frame 0."""
         self.traj, self.ghost_traj = traj, ghost
+        sc = self.client.scene
         pts = traj.ee_pos
-        seg = np.stack([pts[:-1], pts[1:]], axis=1)
         tip = pts[-1]
+        v_des = V_SCALE * np.asarray(v_final)
         with self.client.atomic():
-            self.path.points = seg
+            self.path = sc.add_line_segments(
+                "/paths/plan",
+                np.stack([pts[:-1], pts[1:]], axis=1),
+                COLORS["path"],
+                thickness=4.0,
+                thickness_units="screen",
+            )
             if ghost is not None:
                 g = ghost.ee_pos
-                self.ghost_path.points = np.stack([g[:-1], g[1:]], axis=1)
-            self.v_des.points = np.array([[tip, tip + V_SCALE * np.asarray(v_final)]])
-            self.v_got.points = np.array([[tip, tip + V_SCALE * traj.ee_vel[-1]]])
-            self.v_label.position = tuple(tip + V_SCALE * np.asarray(v_final) + [0, 0, 0.08])
-            self.v_label.text = "final velocity ×100 s: green requested, pink planned"
+                self.ghost_path = sc.add_line_segments(
+                    "/paths/ghost",
+                    np.stack([g[:-1], g[1:]], axis=1),
+                    COLORS["ghost"],
+                    thickness=3.0,
+                    thickness_units="screen",
+                    visible=self.show_ghost,
+                )
+            self.arrows = sc.add_arrows(
+                "/arrows/v",
+                np.array([[tip, tip + v_des], [tip, tip + V_SCALE * traj.ee_vel[-1]]]),
+                np.array([COLORS["v_des"], COLORS["v_got"]], dtype=np.uint8),
+                shaft_radius=0.012,
+                head_radius=0.035,
+                head_length=0.08,
+            )
+            self.v_label.position = tuple(tip + v_des + [0, 0, 0.08])
+            self.v_label.text = "v(t_f) ×100: green requested, pink planned"
         self.show_frame(0.0)
 
     def set_ghost_visible(self, on: bool) -> None:
@@ -133,7 +172,9 @@ class ChaserScene:
         with self.client.atomic():
             for h in self._ghost.values():
                 h.visible = on
-            self.ghost_path.visible = on
+            self.ghost_label.visible = on
+            if self.ghost_path is not None:
+                self.ghost_path.visible = on
         if self.traj is not None:
             self.show_frame(self._t)
 
@@ -144,9 +185,11 @@ class ChaserScene:
             self.compare_paths = {}
             for case, pts in (paths or {}).items():
                 self.compare_paths[case] = self.client.scene.add_line_segments(
-                    f"/paths/compare_{case}", np.stack([pts[:-1], pts[1:]], axis=1),
-                    COLORS[case], thickness=0.015,
-                )  # fmt: skip
+                    f"/paths/compare_{case}",
+                    np.stack([pts[:-1], pts[1:]], axis=1),
+                    COLORS[case],
+                    thickness=0.015,
+                )
 
     def set_clean(self, clean: bool) -> None:
         """Presentation mode: hide the editing aids."""
@@ -179,6 +222,8 @@ class ChaserScene:
                 for b, h in self._ghost.items():
                     h.position = tuple(ghost.p[b])
                     h.wxyz = tuple(gw[b])
+                angle = math.degrees(2 * math.acos(min(1.0, abs(float(gw[0][0])))))
+                self.ghost_label.text = f"without wheels the base has turned {angle:.2f}°"
 
     def body_position(self, name: str) -> np.ndarray:
         """Current world position of a body's scene node (for tests)."""

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import viser
 
+from app.debounce import Debouncer
 from app.figures import CHART_TITLES, FigureJson, placeholder
 from app.scene import ChaserScene
 from app.worker import SolveWorker
@@ -69,14 +70,18 @@ class Session:
         self.plan_ready = threading.Condition()
         self.plans_shown = 0
         self._lock = threading.RLock()
-        self._debounce: threading.Timer | None = None
+        self._debounce = Debouncer(DEBOUNCE_S, self._submit)
         self._quiet = 0  # >0 while the session itself writes input values
         self._last_cursor = 0.0
         self._figs: dict[str, FigureJson] = {}
         self._tour: threading.Thread | None = None
 
-        if dash.light:
+        if dash.light:  # no HDRI: a sun and some earthshine instead
             client.scene.configure_environment_map(None)
+            client.scene.add_light_ambient("/lights/ambient", intensity=0.9)
+            client.scene.add_light_directional(
+                "/lights/sun", intensity=2.2, wxyz=(0.88, 0.28, -0.36, 0.12)
+            )
         self.scene = ChaserScene(client, self.model)
         self._build_gui()
         self.scene.set_target(np.array(self.scenario.target))
@@ -95,17 +100,27 @@ class Session:
         gui = self.client.gui
         self.caption = gui.add_markdown("", visible=False)
         with gui.add_folder("Scenario"):
-            self.case = gui.add_dropdown("Case", CASES, initial_value=self.scenario.case,
-                                         hint="; ".join(f"{k}: {v}" for k, v in
-                                                        CASE_DESCRIPTIONS.items()))  # fmt: skip
-            self.case_help = gui.add_markdown(f"<small>{CASE_DESCRIPTIONS[self.scenario.case]}"
-                                              "</small>")  # fmt: skip
+            self.case = gui.add_dropdown(
+                "Case",
+                CASES,
+                initial_value=self.scenario.case,
+                hint="; ".join(f"{k}: {v}" for k, v in CASE_DESCRIPTIONS.items()),
+            )
+            self.case_help = gui.add_markdown(
+                f"<small>{CASE_DESCRIPTIONS[self.scenario.case]}</small>"
+            )
             self.inputs: dict[str, Any] = {}
             for key, (label, field, idx, lo, hi, step, unit) in INPUTS.items():
                 val = getattr(self.scenario, field)
                 val = val[idx] if idx is not None else val
-                h = gui.add_slider(f"{label} [{unit}]", lo, hi, step, float(val),
-                                   hint=f"allowed {lo:g} ... {hi:g} {unit}")  # fmt: skip
+                h = gui.add_slider(
+                    f"{label} [{unit}]",
+                    lo,
+                    hi,
+                    step,
+                    float(val),
+                    hint=f"allowed {lo:g} ... {hi:g} {unit}",
+                )
                 h.on_update(lambda ev, k=key: self._on_input(k))
                 self.inputs[key] = h
             self.case.on_update(lambda ev: self._on_input("case"))
@@ -121,13 +136,18 @@ class Session:
             self.playing = gui.add_checkbox("Playing", True)
             self.time = gui.add_slider("Time [s]", 0.0, self.scenario.t_f, 0.1, 0.0)
             self.time.on_update(self._on_scrub)
-            self.speed = gui.add_dropdown("Speed", SPEEDS, initial_value="×10",
-                                          hint="the manoeuvre takes minutes; ×10 plays "
-                                          "100 s in 10 s")  # fmt: skip
+            self.speed = gui.add_dropdown(
+                "Speed",
+                SPEEDS,
+                initial_value="×10",
+                hint="the manoeuvre takes minutes; ×10 plays 100 s in 10 s",
+            )
             self.loop = gui.add_checkbox("Loop", True)
-            self.ghost = gui.add_checkbox("Ghost: no wheel compensation", False,
-                                          hint="the same arm motion with idle wheels: the "
-                                          "base turns")  # fmt: skip
+            self.ghost = gui.add_checkbox(
+                "Ghost: no wheel compensation",
+                False,
+                hint="the same arm motion with idle wheels: the base turns",
+            )
             self.ghost.on_update(lambda ev: self.scene.set_ghost_visible(self.ghost.value))
         with gui.add_folder("Results"):
             self.results_md = gui.add_markdown("")
@@ -137,7 +157,7 @@ class Session:
             for key, title in CHART_TITLES.items():
                 with tabs.add_tab(title):
                     self._figs[key] = placeholder(title)
-                    self.plots[key] = gui.add_plotly(self._figs[key], aspect=0.9)  # type: ignore[arg-type]
+                    self.plots[key] = gui.add_plotly(self._figs[key], aspect=0.8)  # type: ignore[arg-type]
         with gui.add_folder("Compare C1 / C2 / C3", expand_by_default=False):
             self.compare_btn = gui.add_button("Solve all three cases")
             self.compare_btn.on_click(lambda ev: self.compare())
@@ -152,8 +172,9 @@ class Session:
             up = gui.add_upload_button("Load scenario JSON", mime_type="application/json")
             up.on_upload(lambda ev: self._on_upload(ev.target.value))
         with gui.add_folder("Presentation", expand_by_default=False):
-            self.present = gui.add_checkbox("Presentation mode", False,
-                                            hint="larger text, clean scene")  # fmt: skip
+            self.present = gui.add_checkbox(
+                "Presentation mode", False, hint="larger text, clean scene"
+            )
             self.present.on_update(lambda ev: self.set_presentation(self.present.value))
             tour = gui.add_button("Guided tour: C1, then C2, then C3")
             tour.on_click(lambda ev: self.start_tour())
@@ -168,17 +189,19 @@ class Session:
     # ================================================================ inputs
     def _scenario_from_inputs(self) -> Scenario:
         vals = {k: float(h.value) for k, h in self.inputs.items()}
-        for key, (label, field, idx, lo, hi, step, unit) in INPUTS.items():
+        for key, (label, _f, _i, lo, hi, _s, unit) in INPUTS.items():
             v = vals[key]
             if not math.isfinite(v) or v < lo - 1e-12 or v > hi + 1e-12:
-                raise InputError(label, f"{v} {unit} is outside the allowed range "
-                                 f"[{lo:g}, {hi:g}] {unit}")  # fmt: skip
+                raise InputError(
+                    label, f"{v} {unit} is outside the allowed range [{lo:g}, {hi:g}] {unit}"
+                )
         return self.scenario.with_(
             case=str(self.case.value),
             target=(vals["tx"], vals["ty"], vals["tz"]),
             v_final=(vals["vx"], vals["vy"], vals["vz"]),
-            tau_max=vals["tau"], t_f=vals["tf"],
-        )  # fmt: skip
+            tau_max=vals["tau"],
+            t_f=vals["tf"],
+        )
 
     def _on_input(self, key: str) -> None:
         if self._quiet:
@@ -196,8 +219,10 @@ class Session:
             return
         lo, hi = INPUTS["tx"][3], INPUTS["tx"][4]
         if np.any(pos < lo) or np.any(pos > hi):
-            self.input_msg.content = (f"**Grasp point out of range:** each axis must lie in "
-                                      f"[{lo:g}, {hi:g}] m; the gizmo was put back.")  # fmt: skip
+            self.input_msg.content = (
+                f"**Grasp point out of range:** each axis must lie in "
+                f"[{lo:g}, {hi:g}] m; the gizmo was put back."
+            )
             self.scene.set_target(np.array(self.scenario.target))
             return
         self.write_inputs(self.scenario.with_(target=tuple(float(v) for v in pos)))
@@ -234,12 +259,15 @@ class Session:
     def _on_upload(self, uploaded: Any) -> None:
         try:
             s = scenario_from_sidecar(uploaded.content.decode("utf-8"))
-            for key, (label, field, idx, lo, hi, _st, unit) in INPUTS.items():
+            for label, field, idx, lo, hi, _st, unit in INPUTS.values():
                 v = getattr(s, field)
                 v = float(v[idx] if idx is not None else v)
                 if not lo <= v <= hi:
-                    raise InputError(field, f"{label} = {v:g} {unit} is outside the dashboard's "
-                                     f"range [{lo:g}, {hi:g}] {unit}")  # fmt: skip
+                    raise InputError(
+                        field,
+                        f"{label} = {v:g} {unit} is outside the dashboard's "
+                        f"range [{lo:g}, {hi:g}] {unit}",
+                    )
         except (InputError, UnicodeDecodeError) as exc:
             self._notify("Scenario not loaded", f"{uploaded.name}: {exc}", "red")
             return
@@ -248,16 +276,11 @@ class Session:
 
     # ================================================================ solving
     def _request_solve(self, immediate: bool = False, scenario: Scenario | None = None) -> None:
-        with self._lock:
-            if self._debounce is not None:
-                self._debounce.cancel()
-            if immediate:
-                self._debounce = None
-                self._submit(scenario)
-            else:
-                self._debounce = threading.Timer(DEBOUNCE_S, self._submit)
-                self._debounce.daemon = True
-                self._debounce.start()
+        if immediate:
+            self._debounce.cancel()
+            self._submit(scenario)
+        else:
+            self._debounce.trigger()
 
     def _submit(self, scenario: Scenario | None = None) -> None:
         if self.closed:
@@ -269,8 +292,10 @@ class Session:
             return
         self.input_msg.content = ""
         warm = None
-        if self.result is not None and self.result["scenario"]["case"] == s.case and (
-            self.result["scenario"]["n_knots"] == s.n_knots
+        if (
+            self.result is not None
+            and self.result["scenario"]["case"] == s.case
+            and (self.result["scenario"]["n_knots"] == s.n_knots)
         ):
             warm = self.result["x"]
         with self._lock:
@@ -306,11 +331,20 @@ class Session:
         if self.closed:
             return
         kind = msg["type"]
-        self.events.append((time.perf_counter(), kind, {k: v for k, v in msg.items()
-                                                       if k in ("id", "message", "reason")}))
+        self.events.append(
+            (
+                time.perf_counter(),
+                kind,
+                {k: v for k, v in msg.items() if k in ("id", "message", "reason")},
+            )
+        )
         if kind == "restarted":
-            self._notify("Solver restarted", f"The solver process was replaced: {msg['reason']}."
-                         f" {self._kept_text()} Change an input to solve again.", "yellow")
+            self._notify(
+                "Solver restarted",
+                f"The solver process was replaced: {msg['reason']}."
+                f" {self._kept_text()} Change an input to solve again.",
+                "yellow",
+            )
             self.status.content = f"**Solver restarted** ({msg['reason']}). {self._kept_text()}"
             self.progress.visible = False
             self.cancel_btn.disabled = True
@@ -333,8 +367,11 @@ class Session:
         elif kind in ("infeasible", "invalid", "error"):
             reason = msg["message"]
             self.stale_reason = reason
-            label = {"infeasible": "No feasible plan", "invalid": "Input refused",
-                     "error": "Solver error"}[kind]  # fmt: skip
+            label = {
+                "infeasible": "No feasible plan",
+                "invalid": "Input refused",
+                "error": "Solver error",
+            }[kind]
             self.status.content = f"**{label}:** {reason}\n\n{self._kept_text()}"
             self._render_results()
             self._notify(label, reason, "red")
@@ -361,11 +398,12 @@ class Session:
             self.latencies.append(time.perf_counter() - self.last_input_at)
         for key, fig in msg.get("figures", {}).items():
             if key in self.plots:
-                self._figs[key] = FigureJson(fig)
+                self._figs[key] = FigureJson.compact(fig)
                 self.plots[key].figure = self._figs[key].with_cursor(0.0)  # type: ignore[assignment]
         rep = msg["report"]
-        self.status.content = (f"**Solved {s.case}** in {rep['solve_s']:.2f} s, "
-                               f"{rep['iterations']} iterations.")  # fmt: skip
+        self.status.content = (
+            f"**Solved {s.case}** in {rep['solve_s']:.2f} s, {rep['iterations']} iterations."
+        )
         self._render_results()
         with self.plan_ready:
             self.plans_shown += 1
@@ -378,30 +416,34 @@ class Session:
         m, s = self.result["metrics"], Scenario.from_dict(self.result["scenario"])
         warn = ""
         if self.stale_reason:
-            warn = ("**⚠ Last good plan** (the latest request failed: "
-                    f"{self.stale_reason})\n\n")  # fmt: skip
+            warn = f"**⚠ Last good plan** (the latest request failed: {self.stale_reason})\n\n"
         piv = self.result.get("pivots")
         moving = ", ".join(str(j) for j in m["moving_joints"])
-        self.results_md.content = warn + "\n".join([
-            f"| {s.case} | value |", "|---|---|",
-            f"| path length Υ | {m['path_length_m']:.4f} m |",
-            f"| Sm | {m['Sm']:.3f} rad/s ({m['Sm_deg']:.2f} deg/s) |",
-            f"| Sr | {m['Sr']:.3f} N m |",
-            f"| max \\|τ_r\\| | {m['max_abs_tau_Nm']:.4f} of {s.tau_max:g} N m |",
-            f"| final position error | {m['final_position_error_m'] * 1e3:.2e} mm |",
-            f"| final velocity error | {m['final_velocity_error_mps']:.1e} m/s |",
-            f"| max base rotation | {m['max_base_attitude_deviation_rad']:.1e} rad |",
-            f"| moving joints | {moving}{' (QR pivots)' if piv else ''} |",
-            f"| Δt of the sums | {m['sample_dt_s']:g} s |",
-        ])  # fmt: skip
+        self.results_md.content = warn + "\n".join(
+            [
+                f"| {s.case} | value |",
+                "|---|---|",
+                f"| path length Υ | {m['path_length_m']:.4f} m |",
+                f"| Sm | {m['Sm']:.3f} rad/s ({m['Sm_deg']:.2f} deg/s) |",
+                f"| Sr | {m['Sr']:.3f} N m |",
+                f"| max \\|τ_r\\| | {m['max_abs_tau_Nm']:.4f} of {s.tau_max:g} N m |",
+                f"| final position error | {m['final_position_error_m'] * 1e3:.2e} mm |",
+                f"| final velocity error | {m['final_velocity_error_mps']:.1e} m/s |",
+                f"| max base rotation | {m['max_base_attitude_deviation_rad']:.1e} rad |",
+                f"| moving joints | {moving}{' (QR pivots)' if piv else ''} |",
+                f"| Δt of the sums | {m['sample_dt_s']:g} s |",
+            ]
+        )
 
     def _show_compare(self, rows: dict[str, Any]) -> None:
         self.compare_rows = rows
         lines = ["| case | Sm [deg/s] | Sr [N m] | Υ [m] | solve [s] |", "|---|---|---|---|---|"]
         for c, r in rows.items():
             m, rep = r["metrics"], r["report"]
-            lines.append(f"| {c} | {m['Sm_deg']:.2f} | {m['Sr']:.3f} | "
-                         f"{m['path_length_m']:.4f} | {rep['solve_s']:.2f} |")  # fmt: skip
+            lines.append(
+                f"| {c} | {m['Sm_deg']:.2f} | {m['Sr']:.3f} | "
+                f"{m['path_length_m']:.4f} | {rep['solve_s']:.2f} |"
+            )
         lines.append("\nPaths in the scene: C1 blue, C2 red, C3 green.")
         self.compare_md.content = "\n".join(lines)
         self.scene.set_compare_paths({c: np.asarray(r["ee"]) for c, r in rows.items()})
@@ -482,10 +524,16 @@ class Session:
         self.scene.set_clean(on)
         self.style.content = (
             "<style>body, .mantine-Text-root, .mantine-InputWrapper-label, "
-            "button, input { font-size: 1.2rem !important; }</style>" if on else ""
+            "button, input { font-size: 1.2rem !important; }</style>"
+            if on
+            else ""
         )
-        self.client.gui.configure_theme(control_width="large" if on else "medium",
-                                        dark_mode=True, show_share_button=False)  # fmt: skip
+        self.client.gui.configure_theme(
+            control_width="large",
+            dark_mode=True,
+            show_share_button=False,
+            brand_color=(255, 140, 40),
+        )
         self.caption.visible = on
 
     def start_tour(self) -> None:
@@ -495,13 +543,22 @@ class Session:
         self._tour.start()
 
     TOUR = (
-        ("C1", "**C1 — arm rates as variables.** The solver shapes all seven joint-rate "
-               "profiles; the wheels follow eq. (4) and the base never turns."),
-        ("C2", "**C2 — wheel rates, pseudoinverse.** The wheels are the input; the arm takes "
-               "their momentum with the least joint motion (eq. 3)."),
-        ("C3", "**C3 — wheel rates, QR basic solution.** Only three joints move; the rest of "
-               "the arm rides along as one rigid link."),
-    )  # fmt: skip
+        (
+            "C1",
+            "**C1 — arm rates as variables.** The solver shapes all seven joint-rate "
+            "profiles; the wheels follow eq. (4) and the base never turns.",
+        ),
+        (
+            "C2",
+            "**C2 — wheel rates, pseudoinverse.** The wheels are the input; the arm takes "
+            "their momentum with the least joint motion (eq. 3).",
+        ),
+        (
+            "C3",
+            "**C3 — wheel rates, QR basic solution.** Only three joints move; the rest of "
+            "the arm rides along as one rigid link.",
+        ),
+    )
 
     def _run_tour(self) -> None:
         self.present.value = True
@@ -522,12 +579,17 @@ class Session:
             end = time.monotonic() + (traj.t[-1] / 20.0 if traj is not None else 5.0) + 1.0
             while time.monotonic() < end and not self.closed:
                 time.sleep(0.1)
-        self.caption.content = ("### Tour done\nThe base attitude stayed fixed in all three "
-                                "cases: Distributed Momentum Control at work.")  # fmt: skip
+        self.caption.content = (
+            "### Tour done\nThe base attitude stayed fixed in all three "
+            "cases: Distributed Momentum Control at work."
+        )
 
     def _fly_camera(self, step: int) -> None:
-        views = [((-2.5, -7.5, 4.2), (0.9, -1.1, 1.2)), ((-6.0, -3.0, 4.0), (1.2, -1.2, 1.5)),
-                 ((2.0, -7.5, 7.0), (1.4, -1.5, 1.6))]  # fmt: skip
+        views = [
+            ((-1.2, -6.4, 3.6), (1.1, -1.3, 1.3)),
+            ((-6.0, -3.0, 4.0), (1.2, -1.2, 1.5)),
+            ((2.0, -7.5, 7.0), (1.4, -1.5, 1.6)),
+        ]
         (p1, l1) = views[step % len(views)]
         cam = self.client.camera
         p0, l0 = np.asarray(cam.position), np.asarray(cam.look_at)
@@ -541,13 +603,11 @@ class Session:
     # ================================================================ misc
     def _notify(self, title: str, body: str, color: str) -> None:
         try:
-            self.client.add_notification(title, body, auto_close_seconds=8.0,
-                                         color=color)  # type: ignore[arg-type]
+            self.client.add_notification(title, body, auto_close_seconds=8.0, color=color)  # type: ignore[call-overload]
         except Exception:
             pass
 
     def close(self) -> None:
         self.closed = True
-        if self._debounce is not None:
-            self._debounce.cancel()
+        self._debounce.cancel()
         self.worker.close()

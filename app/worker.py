@@ -50,21 +50,32 @@ def _serve(conn: Connection, latest: Any) -> None:  # runs in the child process
         t0 = time.perf_counter()
 
         def progress(p) -> bool:
-            conn.send({"type": "progress", "id": rid, "iteration": p.iteration,
-                       "objective": p.objective, "violation": p.violation,
-                       "elapsed_s": time.perf_counter() - t0})  # fmt: skip
+            conn.send(
+                {
+                    "type": "progress",
+                    "id": rid,
+                    "iteration": p.iteration,
+                    "objective": p.objective,
+                    "violation": p.violation,
+                    "elapsed_s": time.perf_counter() - t0,
+                }
+            )
             return latest.value == rid
 
         scenario = Scenario.from_dict(sc)
         x0 = None if warm is None else np.asarray(warm, dtype=float)
         res = plan(model, scenario, warm_start=x0, progress=progress)
         out: Message = {
-            "type": "done", "id": rid, "scenario": scenario.to_dict(),
-            "table": res.trajectory.table(), "metrics": res.metrics.to_dict(),
-            "report": res.report.to_dict(), "x": res.x.tolist(),
+            "type": "done",
+            "id": rid,
+            "scenario": scenario.to_dict(),
+            "table": res.trajectory.table(),
+            "metrics": res.metrics.to_dict(),
+            "report": res.report.to_dict(),
+            "x": res.x.tolist(),
             "pivots": None if res.pivots is None else list(res.pivots),
             "sidecar": sidecar(res),
-        }  # fmt: skip
+        }
         if want_figures:
             out["ghost"] = without_wheels(model, res.trajectory).table()
             figs = all_figures(model, {scenario.case: res.trajectory}, scenario)
@@ -102,21 +113,37 @@ def _serve(conn: Connection, latest: Any) -> None:  # runs in the child process
                 for case in ("C1", "C2", "C3"):
                     sc = dict(msg["scenario"], case=case)
                     r = solve_one(rid, sc, None, False)
-                    rows[case] = {"metrics": r["metrics"], "report": r["report"],
-                                  "ee": r["table"][:, -6:-3]}  # fmt: skip
+                    rows[case] = {
+                        "metrics": r["metrics"],
+                        "report": r["report"],
+                        "ee": r["table"][:, -6:-3],
+                    }
                 conn.send({"type": "compared", "id": rid, "rows": rows})
         except CancelledError:
             conn.send({"type": "cancelled", "id": rid, "stale": False})
         except InfeasiblePlanError as e:
-            conn.send({"type": "infeasible", "id": rid, "constraint": e.constraint,
-                       "violation": e.violation, "message": str(e)})  # fmt: skip
+            conn.send(
+                {
+                    "type": "infeasible",
+                    "id": rid,
+                    "constraint": e.constraint,
+                    "violation": e.violation,
+                    "message": str(e),
+                }
+            )
         except InputError as e:
             conn.send({"type": "invalid", "id": rid, "field": e.field, "message": str(e)})
         except DmcError as e:
             conn.send({"type": "error", "id": rid, "message": str(e)})
         except Exception as e:  # a bug must not take the worker down silently
-            conn.send({"type": "error", "id": rid, "message": f"{type(e).__name__}: {e}",
-                       "traceback": traceback.format_exc()})  # fmt: skip
+            conn.send(
+                {
+                    "type": "error",
+                    "id": rid,
+                    "message": f"{type(e).__name__}: {e}",
+                    "traceback": traceback.format_exc(),
+                }
+            )
 
 
 class SolveWorker:
@@ -161,8 +188,14 @@ class SolveWorker:
             if msg.get("type") == "ready":
                 self.ready.set()
                 continue
-            if msg.get("type") in ("done", "compared", "infeasible", "invalid", "error",
-                                   "cancelled"):  # fmt: skip
+            if msg.get("type") in (
+                "done",
+                "compared",
+                "infeasible",
+                "invalid",
+                "error",
+                "cancelled",
+            ):
                 self._busy_since = None
             self._on_message(msg)
         with self._lock:

@@ -16,8 +16,10 @@ from dmc import PAPER_SCENARIO, ChaserModel, plan
 
 
 def _stats(xs: list[float]) -> str:
-    return (f"median {statistics.median(xs):6.3f} s   min {min(xs):6.3f}   max {max(xs):6.3f}"
-            f"   (n={len(xs)})")  # fmt: skip
+    return (
+        f"median {statistics.median(xs):6.3f} s   min {min(xs):6.3f}   max {max(xs):6.3f}"
+        f"   (n={len(xs)})"
+    )
 
 
 def main() -> None:
@@ -28,8 +30,10 @@ def main() -> None:
     model = ChaserModel.from_urdf()
     plan(model, PAPER_SCENARIO)  # compile / load the numba kernels once
     rng = np.random.default_rng(0)
-    print(f"paper scenario, t_f = {PAPER_SCENARIO.t_f:g} s, {PAPER_SCENARIO.n_samples} samples, "
-          f"{PAPER_SCENARIO.n_knots} knots per profile")  # fmt: skip
+    print(
+        f"paper scenario, t_f = {PAPER_SCENARIO.t_f:g} s, {PAPER_SCENARIO.n_samples} samples, "
+        f"{PAPER_SCENARIO.n_knots} knots per profile"
+    )
     for case in a.cases:
         s = PAPER_SCENARIO.with_(case=case)
         cold, warm, iters, witers = [], [], [], []
@@ -44,8 +48,10 @@ def main() -> None:
             warm.append(time.perf_counter() - t0)
             witers.append(w.report.iterations)
         print(f"{case} cold : {_stats(cold)}   iterations {statistics.median(iters):.0f}")
-        print(f"{case} warm : {_stats(warm)}   iterations {statistics.median(witers):.0f}"
-              f"   (target moved by up to 2 cm)")  # fmt: skip
+        print(
+            f"{case} warm : {_stats(warm)}   iterations {statistics.median(witers):.0f}"
+            f"   (target moved by up to 2 cm)"
+        )
 
 
 if __name__ == "__main__":

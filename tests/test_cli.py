@@ -18,9 +18,12 @@ KEYS = (
 
 def run(*args, cwd=None):
     return subprocess.run(
-        [sys.executable, "-m", "dmc.cli", *args], capture_output=True, text=True, cwd=cwd,
+        [sys.executable, "-m", "dmc.cli", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
         timeout=300,
-    )  # fmt: skip
+    )
 
 
 def test_plan_defaults_to_paper_scenario(tmp_path):
@@ -40,8 +43,9 @@ def test_plan_defaults_to_paper_scenario(tmp_path):
 
 
 def test_plan_options(tmp_path):
-    r = run("plan", "--case", "C3", "--tau-max", "0.1", "--tf", "120", "--out",
-            str(tmp_path / "c3.csv"))  # fmt: skip
+    r = run(
+        "plan", "--case", "C3", "--tau-max", "0.1", "--tf", "120", "--out", str(tmp_path / "c3.csv")
+    )
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout.strip().splitlines()[-1])
     assert out["case"] == "C3" and out["max_abs_tau_Nm"] <= 0.1

@@ -110,9 +110,15 @@ def test_compiled_rollout_matches_section_4_1_reference(paper_plans, model):
         (u_fn,) = prob.rate_functions(res.x)
         inverse = "basic" if case == "C3" else "pinv"
         ref = rollout_wheel_rates(
-            model, res.trajectory.t, np.array(res.scenario.q0_arm), np.zeros(3), u_fn,
-            inverse, None, res.pivots,
-        )  # fmt: skip
+            model,
+            res.trajectory.t,
+            np.array(res.scenario.q0_arm),
+            np.zeros(3),
+            u_fn,
+            inverse,
+            None,
+            res.pivots,
+        )
         np.testing.assert_allclose(res.trajectory.q_arm, ref.q_arm, atol=1e-12)
         np.testing.assert_allclose(res.trajectory.ee_pos, ref.ee_pos, atol=1e-12)
 

@@ -17,11 +17,13 @@ from dmc.trajectory import COLUMNS, Trajectory, parse_trajectory_csv
 
 CONTRACT_HEADER = (
     "t,base_x,base_y,base_z,base_qw,base_qx,base_qy,base_qz,"
-    + ",".join(f"arm_q{k}" for k in range(1, 8)) + ","
-    + ",".join(f"arm_dq{k}" for k in range(1, 8)) + ","
+    + ",".join(f"arm_q{k}" for k in range(1, 8))
+    + ","
+    + ",".join(f"arm_dq{k}" for k in range(1, 8))
+    + ","
     + "rw_q1,rw_q2,rw_q3,rw_dq1,rw_dq2,rw_dq3,rw_tau1,rw_tau2,rw_tau3,"
     + "ee_x,ee_y,ee_z,ee_vx,ee_vy,ee_vz"
-)  # fmt: skip
+)
 
 finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False, width=64)
 

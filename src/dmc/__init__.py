@@ -34,8 +34,24 @@ from dmc.planner import (
 from dmc.trajectory import Trajectory, read_trajectory
 
 __all__ = [
-    "CASES", "LIMITS", "PAPER_SCENARIO", "CancelledError", "ChaserModel", "DmcError",
-    "InfeasiblePlanError", "InputError", "ModelError", "PlanResult", "PlanningError",
-    "Progress", "Scenario", "Trajectory", "TrajectoryFileError", "__version__",
-    "build_problem", "plan", "read_trajectory", "solve",
-]  # fmt: skip
+    "CASES",
+    "LIMITS",
+    "PAPER_SCENARIO",
+    "CancelledError",
+    "ChaserModel",
+    "DmcError",
+    "InfeasiblePlanError",
+    "InputError",
+    "ModelError",
+    "PlanResult",
+    "PlanningError",
+    "Progress",
+    "Scenario",
+    "Trajectory",
+    "TrajectoryFileError",
+    "__version__",
+    "build_problem",
+    "plan",
+    "read_trajectory",
+    "solve",
+]

@@ -37,8 +37,9 @@ def _cross(a, b, out):
 
 
 @njit(cache=True, nogil=True)
-def arm_state(q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
-              Ht_bm, J_star, p_ee, r_g):  # fmt: skip
+def arm_state(
+    q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w, Ht_bm, J_star, p_ee, r_g
+):
     """One configuration q (7,) -> H̃_bm (3,7), J* (3,7), r_h rel. (3,), r_g rel. (3,)."""
     dt = q.dtype
     R = np.zeros((7, 3, 3), dt)
@@ -161,8 +162,22 @@ def arm_state_batch(Q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest,
     pe = np.zeros((B, 3), dt)
     rg = np.zeros((B, 3), dt)
     for b in range(B):
-        arm_state(Q[b], Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
-                  Ht[b], Js[b], pe[b], rg[b])  # fmt: skip
+        arm_state(
+            Q[b],
+            Rpj,
+            ppj,
+            axis,
+            mass,
+            com,
+            inertia,
+            p_ee_off,
+            first_rest,
+            w,
+            Ht[b],
+            Js[b],
+            pe[b],
+            rg[b],
+        )
     return Ht, Js, pe, rg
 
 
@@ -240,8 +255,9 @@ def arm_rates(Ht_bm, Ht_br, u, z, mode, piv, out):
 
 
 @njit(cache=True, nogil=True)
-def rollout_wheels(q0, U, Z, h, mode, piv, Ht_br, Rpj, ppj, axis, mass, com, inertia,
-                   p_ee_off, first_rest, w):  # fmt: skip
+def rollout_wheels(
+    q0, U, Z, h, mode, piv, Ht_br, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w
+):
     """RK4 of φ̇_m = eq. (3)(φ_m, φ̇_r(t), ζ̇(t)) for B copies.
 
     U: (B, 4N, 3) wheel rates at the RK4 stage times (t_k, t_k+h/2, t_k+h/2, t_k+h) of each
@@ -272,8 +288,9 @@ def rollout_wheels(q0, U, Z, h, mode, piv, Ht_br, Rpj, ppj, axis, mass, com, ine
                     fac = h[n] * (0.5 if s < 3 else 1.0)
                     for j in range(7):
                         ys[j] = y[j] + fac * kk[s - 1, j]
-                arm_state(ys, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
-                          Ht, Js, pe, rg)  # fmt: skip
+                arm_state(
+                    ys, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w, Ht, Js, pe, rg
+                )
                 zz = Z[b, 4 * n + s] if Z.shape[1] > 0 else empty
                 arm_rates(Ht, Ht_br, U[b, 4 * n + s], zz, mode, piv, kk[s])
             for j in range(7):

@@ -40,8 +40,16 @@ def _layout(fig: go.Figure, title: str, height: int) -> go.Figure:
     return fig
 
 
-def _per_axis(plans: Plans, title: str, field: str, unit: str, targets=None, band=None,
-              names=_AXES, height=520) -> go.Figure:  # fmt: skip
+def _per_axis(
+    plans: Plans,
+    title: str,
+    field: str,
+    unit: str,
+    targets=None,
+    band=None,
+    names=_AXES,
+    height=520,
+) -> go.Figure:
     n = len(names)
     fig = make_subplots(rows=n, cols=1, shared_xaxes=True, vertical_spacing=0.04)
     for i, (label, tr) in enumerate(plans.items()):
@@ -49,22 +57,32 @@ def _per_axis(plans: Plans, title: str, field: str, unit: str, targets=None, ban
         for k in range(n):
             fig.add_trace(
                 go.Scatter(
-                    x=tr.t, y=data[:, k], name=label, legendgroup=label, showlegend=k == 0,
+                    x=tr.t,
+                    y=data[:, k],
+                    name=label,
+                    legendgroup=label,
+                    showlegend=k == 0,
                     line={"color": _color(label, i), "width": 2},
                 ),
-                row=k + 1, col=1,
-            )  # fmt: skip
+                row=k + 1,
+                col=1,
+            )
     for k in range(n):
         if targets is not None:
             t_f = max(tr.t[-1] for tr in plans.values())
             fig.add_trace(
                 go.Scatter(
-                    x=[t_f], y=[targets[k]], mode="markers", name="required at t_f",
-                    legendgroup="target", showlegend=k == 0,
+                    x=[t_f],
+                    y=[targets[k]],
+                    mode="markers",
+                    name="required at t_f",
+                    legendgroup="target",
+                    showlegend=k == 0,
                     marker={"symbol": "x", "size": 11, "color": "black"},
                 ),
-                row=k + 1, col=1,
-            )  # fmt: skip
+                row=k + 1,
+                col=1,
+            )
         if band is not None:
             for sgn in (-1, 1):
                 fig.add_hline(
@@ -77,20 +95,28 @@ def _per_axis(plans: Plans, title: str, field: str, unit: str, targets=None, ban
 
 def end_effector_position(plans: Plans, scenario: Scenario) -> go.Figure:
     """Figs. 3-5: r_h(t) per axis, with the target marked at t_f."""
-    return _per_axis(plans, "End-effector position r_h (figs. 3-5)", "ee_pos", "m",
-                     targets=scenario.target)  # fmt: skip
+    return _per_axis(
+        plans, "End-effector position r_h (figs. 3-5)", "ee_pos", "m", targets=scenario.target
+    )
 
 
 def end_effector_velocity(plans: Plans, scenario: Scenario) -> go.Figure:
     """Figs. 6-8: v_h(t) per axis, with the required final velocity marked."""
-    return _per_axis(plans, "End-effector velocity v_h (figs. 6-8)", "ee_vel", "m/s",
-                     targets=scenario.v_final)  # fmt: skip
+    return _per_axis(
+        plans, "End-effector velocity v_h (figs. 6-8)", "ee_vel", "m/s", targets=scenario.v_final
+    )
 
 
 def wheel_torques(plans: Plans, scenario: Scenario) -> go.Figure:
     """Figs. 9-11: τ_r(t) of eq. (10) per wheel, with the ±τ_max band."""
-    return _per_axis(plans, "Reaction-wheel torques τ_r (figs. 9-11)", "tau_rw", "N m",
-                     band=scenario.tau_max, names=("wheel x", "wheel y", "wheel z"))  # fmt: skip
+    return _per_axis(
+        plans,
+        "Reaction-wheel torques τ_r (figs. 9-11)",
+        "tau_rw",
+        "N m",
+        band=scenario.tau_max,
+        names=("wheel x", "wheel y", "wheel z"),
+    )
 
 
 def joint_rates(plans: Plans) -> go.Figure:
@@ -100,11 +126,16 @@ def joint_rates(plans: Plans) -> go.Figure:
         for k in range(7):
             fig.add_trace(
                 go.Scatter(
-                    x=tr.t, y=np.degrees(tr.dq_arm[:, k]), name=label, legendgroup=label,
-                    showlegend=k == 0, line={"color": _color(label, i), "width": 2},
+                    x=tr.t,
+                    y=np.degrees(tr.dq_arm[:, k]),
+                    name=label,
+                    legendgroup=label,
+                    showlegend=k == 0,
+                    line={"color": _color(label, i), "width": 2},
                 ),
-                row=k + 1, col=1,
-            )  # fmt: skip
+                row=k + 1,
+                col=1,
+            )
             fig.update_yaxes(title_text=f"φ̇{k + 1}", row=k + 1, col=1)
     fig.update_xaxes(title_text="t [s]", row=7, col=1)
     return _layout(fig, "Arm joint rates φ̇_m [deg/s] (figs. 12-18)", 900)
@@ -116,12 +147,21 @@ def base_attitude(model: ChaserModel, plans: Plans) -> go.Figure:
     for i, (label, tr) in enumerate(plans.items()):
         c = _color(label, i)
         dev = base_attitude_deviation(model, tr)
-        fig.add_trace(go.Scatter(x=tr.t, y=np.degrees(dev), name=f"{label} with DMC",
-                                 line={"color": c, "width": 2}))  # fmt: skip
+        fig.add_trace(
+            go.Scatter(
+                x=tr.t, y=np.degrees(dev), name=f"{label} with DMC", line={"color": c, "width": 2}
+            )
+        )
         ghost = without_wheels(model, tr)
         ang = rotation_angle(matrix_from_wxyz(ghost.base_wxyz))
-        fig.add_trace(go.Scatter(x=tr.t, y=np.degrees(ang), name=f"{label} wheels idle",
-                                 line={"color": c, "width": 2, "dash": "dot"}))  # fmt: skip
+        fig.add_trace(
+            go.Scatter(
+                x=tr.t,
+                y=np.degrees(ang),
+                name=f"{label} wheels idle",
+                line={"color": c, "width": 2, "dash": "dot"},
+            )
+        )
     fig.update_xaxes(title_text="t [s]")
     fig.update_yaxes(title_text="base rotation [deg]")
     return _layout(fig, "Base attitude deviation: DMC vs. the same arm path without wheels", 340)
@@ -149,10 +189,18 @@ def momentum_split(model: ChaserModel, plans: Plans) -> go.Figure:
                 row=k + 1,
                 col=1,
             )
-            fig.add_trace(go.Scatter(x=tr.t, y=L_rw[:, k], name=f"{label} wheels",
-                                     legendgroup=f"{label}w", showlegend=k == 0,
-                                     line={"color": c, "width": 2, "dash": "dash"}),
-                          row=k + 1, col=1)  # fmt: skip
+            fig.add_trace(
+                go.Scatter(
+                    x=tr.t,
+                    y=L_rw[:, k],
+                    name=f"{label} wheels",
+                    legendgroup=f"{label}w",
+                    showlegend=k == 0,
+                    line={"color": c, "width": 2, "dash": "dash"},
+                ),
+                row=k + 1,
+                col=1,
+            )
             fig.update_yaxes(title_text=f"L{_AXES[k]} [N m s]", row=k + 1, col=1)
     fig.update_xaxes(title_text="t [s]", row=3, col=1)
     return _layout(fig, "Angular momentum: arm vs. wheels (the DMC balance)", 480)

@@ -20,9 +20,15 @@ from dmc.planner import CASES, LIMITS, PAPER_SCENARIO, plan
 
 # option -> scenario field (for naming the option in messages)
 _FIELD_OPTION = {
-    "case": "--case", "target": "--target", "v_final": "--vfinal", "tau_max": "--tau-max",
-    "t_f": "--tf", "n_samples": "--samples", "n_knots": "--knots", "q0_arm": "--q0-deg",
-}  # fmt: skip
+    "case": "--case",
+    "target": "--target",
+    "v_final": "--vfinal",
+    "tau_max": "--tau-max",
+    "t_f": "--tf",
+    "n_samples": "--samples",
+    "n_knots": "--knots",
+    "q0_arm": "--q0-deg",
+}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -113,9 +119,14 @@ def _scenario(a: argparse.Namespace):
         if not math.isfinite(val) or not lo <= val <= hi:
             raise InputError(opt, f"{val} is outside the allowed range [{lo}, {hi}]")
     kw = {
-        "case": a.case, "target": tuple(a.target), "v_final": tuple(a.vfinal),
-        "tau_max": a.tau_max, "t_f": a.tf, "n_samples": a.samples, "n_knots": a.knots,
-    }  # fmt: skip
+        "case": a.case,
+        "target": tuple(a.target),
+        "v_final": tuple(a.vfinal),
+        "tau_max": a.tau_max,
+        "t_f": a.tf,
+        "n_samples": a.samples,
+        "n_knots": a.knots,
+    }
     if a.q0_deg is not None:
         kw["q0_arm"] = tuple(math.radians(v) for v in a.q0_deg)
     return PAPER_SCENARIO.with_(**kw)
@@ -131,16 +142,26 @@ def _cmd_plan(a: argparse.Namespace) -> int:
     save_plan(out, result)
     m, r = result.metrics, result.report
     summary = {
-        "case": scenario.case, "status": "solved", "solve_s": round(r.solve_s, 4),
-        "iterations": r.iterations, "Sm": m.Sm, "Sm_deg": m.Sm_deg, "Sr": m.Sr,
-        "path_length_m": m.path_length_m, "final_position_error_m": m.final_position_error_m,
-        "final_velocity_error_mps": m.final_velocity_error_mps, "max_abs_tau_Nm": m.max_abs_tau_Nm,
+        "case": scenario.case,
+        "status": "solved",
+        "solve_s": round(r.solve_s, 4),
+        "iterations": r.iterations,
+        "Sm": m.Sm,
+        "Sm_deg": m.Sm_deg,
+        "Sr": m.Sr,
+        "path_length_m": m.path_length_m,
+        "final_position_error_m": m.final_position_error_m,
+        "final_velocity_error_mps": m.final_velocity_error_mps,
+        "max_abs_tau_Nm": m.max_abs_tau_Nm,
         "max_base_attitude_deviation_rad": m.max_base_attitude_deviation_rad,
-        "moving_joints": list(m.moving_joints), "csv": str(out),
+        "moving_joints": list(m.moving_joints),
+        "csv": str(out),
         "json": str(out.with_suffix(".json")),
-    }  # fmt: skip
-    print(f"planned {scenario.case}: path {m.path_length_m:.4f} m, max |tau| "
-          f"{m.max_abs_tau_Nm:.4f} N m, solved in {r.solve_s:.2f} s -> {out}")  # fmt: skip
+    }
+    print(
+        f"planned {scenario.case}: path {m.path_length_m:.4f} m, max |tau| "
+        f"{m.max_abs_tau_Nm:.4f} N m, solved in {r.solve_s:.2f} s -> {out}"
+    )
     print(json.dumps(summary))
     return 0
 
@@ -168,8 +189,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"dmc: error: {msg}", file=sys.stderr)
         return 2
     except InfeasiblePlanError as exc:
-        print(f"dmc: no feasible plan ({exc.constraint}, by {exc.violation:.4g}): {exc}",
-              file=sys.stderr)  # fmt: skip
+        print(
+            f"dmc: no feasible plan ({exc.constraint}, by {exc.violation:.4g}): {exc}",
+            file=sys.stderr,
+        )
         return 3
     except DmcError as exc:
         print(f"dmc: error: {exc}", file=sys.stderr)

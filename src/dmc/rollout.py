@@ -177,6 +177,14 @@ def without_wheels(model: ChaserModel, traj: Trajectory) -> Trajectory:
     )
     zeros = np.zeros_like(traj.dq_rw)
     return Trajectory(
-        traj.t, p, wxyz_from_matrix(R), traj.q_arm, traj.dq_arm, q[:, model.wheels],
-        zeros, zeros, ee, v_ee,
-    )  # fmt: skip
+        traj.t,
+        p,
+        wxyz_from_matrix(R),
+        traj.q_arm,
+        traj.dq_arm,
+        q[:, model.wheels],
+        zeros,
+        zeros,
+        ee,
+        v_ee,
+    )

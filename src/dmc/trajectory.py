@@ -23,17 +23,44 @@ from dmc.errors import TrajectoryFileError
 
 COLUMNS: tuple[str, ...] = (
     "t",
-    "base_x", "base_y", "base_z", "base_qw", "base_qx", "base_qy", "base_qz",
+    "base_x",
+    "base_y",
+    "base_z",
+    "base_qw",
+    "base_qx",
+    "base_qy",
+    "base_qz",
     *(f"arm_q{k}" for k in range(1, 8)),
     *(f"arm_dq{k}" for k in range(1, 8)),
-    "rw_q1", "rw_q2", "rw_q3", "rw_dq1", "rw_dq2", "rw_dq3", "rw_tau1", "rw_tau2", "rw_tau3",
-    "ee_x", "ee_y", "ee_z", "ee_vx", "ee_vy", "ee_vz",
-)  # fmt: skip
+    "rw_q1",
+    "rw_q2",
+    "rw_q3",
+    "rw_dq1",
+    "rw_dq2",
+    "rw_dq3",
+    "rw_tau1",
+    "rw_tau2",
+    "rw_tau3",
+    "ee_x",
+    "ee_y",
+    "ee_z",
+    "ee_vx",
+    "ee_vy",
+    "ee_vz",
+)
 
 _WIDTHS = {
-    "t": 1, "base_pos": 3, "base_wxyz": 4, "q_arm": 7, "dq_arm": 7,
-    "q_rw": 3, "dq_rw": 3, "tau_rw": 3, "ee_pos": 3, "ee_vel": 3,
-}  # fmt: skip
+    "t": 1,
+    "base_pos": 3,
+    "base_wxyz": 4,
+    "q_arm": 7,
+    "dq_arm": 7,
+    "q_rw": 3,
+    "dq_rw": 3,
+    "tau_rw": 3,
+    "ee_pos": 3,
+    "ee_vel": 3,
+}
 
 
 @dataclass(frozen=True, eq=False)

@@ -5,6 +5,17 @@ from dmc.planner.scenario import CASES, LIMITS, PAPER_SCENARIO, Scenario, check_
 from dmc.planner.solve import PlanResult, Progress, SolverReport, plan, solve
 
 __all__ = [
-    "CASES", "LIMITS", "PAPER_SCENARIO", "Evaluation", "PlanResult", "Problem", "Progress",
-    "Scenario", "SolverReport", "build_problem", "check_scenario", "plan", "solve",
-]  # fmt: skip
+    "CASES",
+    "LIMITS",
+    "PAPER_SCENARIO",
+    "Evaluation",
+    "PlanResult",
+    "Problem",
+    "Progress",
+    "Scenario",
+    "SolverReport",
+    "build_problem",
+    "check_scenario",
+    "plan",
+    "solve",
+]

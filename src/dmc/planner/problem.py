@@ -136,9 +136,13 @@ class Problem:
             X = x[None, :] + 1j * H_CS * np.eye(len(x))
             obj, eq, ineq = self._outputs(X)
             ev = Evaluation(
-                float(obj[0].real), eq[0].real, ineq[0].real,
-                obj.imag / H_CS, eq.imag.T / H_CS, ineq.imag.T / H_CS,
-            )  # fmt: skip
+                float(obj[0].real),
+                eq[0].real,
+                ineq[0].real,
+                obj.imag / H_CS,
+                eq.imag.T / H_CS,
+                ineq.imag.T / H_CS,
+            )
         else:
             obj, eq, ineq = self._outputs(x[None, :])
             ev = Evaluation(float(obj[0]), eq[0], ineq[0])
@@ -165,8 +169,9 @@ class Problem:
             u = np.einsum("nm,bmj->bnj", _basis_at(self.basis, t)[0], blocks[0])
             z = (
                 np.einsum("nm,bmj->bnj", _basis_at(self.basis, t)[0], blocks[1])
-                if self.case == "C4" else None
-            )  # fmt: skip
+                if self.case == "C4"
+                else None
+            )
             inverse = "basic" if self.case == "C3" else "pinv"
             dq = arm_rates_from_wheels(K.Ht_bm, K.Ht_br, u, inverse, z, self.pivots)
             u_out = np.einsum("nm,bmj->bnj", _basis_at(self.basis, self.t)[0], blocks[0])

@@ -137,24 +137,42 @@ def solve(
         return d
 
     cons = [
-        {"type": "eq", "fun": lambda x: problem.evaluate(x).eq,
-         "jac": lambda x: problem.evaluate(x, True).d_eq},
-        {"type": "ineq", "fun": lambda x: problem.evaluate(x).ineq,
-         "jac": lambda x: problem.evaluate(x, True).d_ineq},
-    ]  # fmt: skip
+        {
+            "type": "eq",
+            "fun": lambda x: problem.evaluate(x).eq,
+            "jac": lambda x: problem.evaluate(x, True).d_eq,
+        },
+        {
+            "type": "ineq",
+            "fun": lambda x: problem.evaluate(x).ineq,
+            "jac": lambda x: problem.evaluate(x, True).d_ineq,
+        },
+    ]
     res = minimize(
-        fun, problem.x0, jac=grad, method="SLSQP", constraints=cons, callback=cb,
+        fun,
+        problem.x0,
+        jac=grad,
+        method="SLSQP",
+        constraints=cons,
+        callback=cb,
         options={"maxiter": maxiter, "ftol": FTOL},
-    )  # fmt: skip
+    )
     x = np.asarray(res.x)
     ev = problem.evaluate(x)
     traj = problem.trajectory(x)
     elapsed = time.perf_counter() - t0
     report = SolverReport(
-        bool(res.success), int(res.status), str(res.message), int(res.nit),
-        int(res.nfev), int(getattr(res, "njev", 0)), elapsed, ev.objective,
-        _violation(ev.eq, ev.ineq), warm_started,
-    )  # fmt: skip
+        bool(res.success),
+        int(res.status),
+        str(res.message),
+        int(res.nit),
+        int(res.nfev),
+        int(getattr(res, "njev", 0)),
+        elapsed,
+        ev.objective,
+        _violation(ev.eq, ev.ineq),
+        warm_started,
+    )
     metrics = plan_metrics(problem.model, problem.scenario, traj)
     check_feasible(problem, traj, metrics, report)
     return PlanResult(problem.scenario, traj, metrics, report, x, problem.pivots)
@@ -171,29 +189,37 @@ def check_feasible(problem: Problem, traj: Trajectory, m: Metrics, report: Solve
     hint = "" if report.success else f" (solver: {report.message.strip()})"
     if tau_excess > TAU_RTOL * s.tau_max:
         raise InfeasiblePlanError(
-            "wheel_torque", tau_excess,
+            "wheel_torque",
+            tau_excess,
             f"wheel torque limit {s.tau_max:g} N m is too low for t_f = {s.t_f:g} s: the closest "
             f"plan found needs {m.max_abs_tau_Nm:.4g} N m (over by {tau_excess:.3g} N m); raise "
-            f"the limit or the final time{hint}", report,
-        )  # fmt: skip
+            f"the limit or the final time{hint}",
+            report,
+        )
     if joint_excess > JOINT_TOL:
         raise InfeasiblePlanError(
-            "joint_limits", joint_excess,
+            "joint_limits",
+            joint_excess,
             f"arm_joint{k + 1} leaves its limits [{np.degrees(lo[k]):.1f}, {np.degrees(hi[k]):.1f}]"
-            f" deg by {np.degrees(joint_excess):.3g} deg{hint}", report,
-        )  # fmt: skip
+            f" deg by {np.degrees(joint_excess):.3g} deg{hint}",
+            report,
+        )
     if m.final_position_error_m > POS_TOL:
         raise InfeasiblePlanError(
-            "reach", m.final_position_error_m,
+            "reach",
+            m.final_position_error_m,
             f"the end effector ends {m.final_position_error_m * 1e3:.3g} mm from the target "
-            f"(tolerance {POS_TOL * 1e3:g} mm){hint}", report,
-        )  # fmt: skip
+            f"(tolerance {POS_TOL * 1e3:g} mm){hint}",
+            report,
+        )
     if m.final_velocity_error_mps > VEL_TOL:
         raise InfeasiblePlanError(
-            "final_velocity", m.final_velocity_error_mps,
+            "final_velocity",
+            m.final_velocity_error_mps,
             f"the final end-effector velocity misses the requested one by "
-            f"{m.final_velocity_error_mps:.3g} m/s (tolerance {VEL_TOL:g} m/s){hint}", report,
-        )  # fmt: skip
+            f"{m.final_velocity_error_mps:.3g} m/s (tolerance {VEL_TOL:g} m/s){hint}",
+            report,
+        )
 
 
 def plan(model, scenario: Scenario, warm_start: NDArray | None = None, **kw) -> PlanResult:

@@ -1,0 +1,124 @@
+"""Dashboard logic that needs no browser: the solver worker (latest request wins, cancel,
+replacement after a crash), debouncing, and the chart cursor."""
+
+from __future__ import annotations
+
+import json
+import queue
+import time
+
+import pytest
+from app.debounce import Debouncer
+from app.figures import FigureJson
+from app.worker import SolveWorker
+
+from dmc import PAPER_SCENARIO
+
+
+class Inbox:
+    def __init__(self):
+        self.q: queue.Queue = queue.Queue()
+
+    def __call__(self, msg):
+        self.q.put(msg)
+
+    def wait(self, kinds, timeout=60.0):
+        end = time.monotonic() + timeout
+        while True:
+            msg = self.q.get(timeout=max(0.01, end - time.monotonic()))
+            if msg["type"] in kinds:
+                return msg
+
+
+@pytest.fixture(scope="module")
+def worker():
+    inbox = Inbox()
+    w = SolveWorker(inbox)
+    assert w.ready.wait(60)
+    yield w, inbox
+    w.close()
+
+
+def test_solve_reports_progress_then_result(worker):
+    w, inbox = worker
+    rid = w.submit("solve", PAPER_SCENARIO.with_(case="C3").to_dict())
+    first = inbox.wait({"progress", "done"})
+    assert first["type"] == "progress" and first["id"] == rid
+    done = inbox.wait({"done"})
+    assert done["id"] == rid and done["scenario"]["case"] == "C3"
+    assert done["metrics"]["final_position_error_m"] < 1e-3
+    assert set(done["figures"]) >= {"torque", "joint_rates", "position", "attitude", "momentum"}
+
+
+def test_latest_request_wins(worker):
+    w, inbox = worker
+    first = w.submit("solve", PAPER_SCENARIO.with_(case="C4").to_dict())
+    second = w.submit("solve", PAPER_SCENARIO.with_(case="C1", tau_max=0.15).to_dict())
+    seen = {}
+    while second not in seen or seen.get(second) != "done":
+        msg = inbox.wait({"done", "cancelled"})
+        seen[msg["id"]] = msg["type"]
+        if msg["id"] == second:
+            assert msg["type"] == "done" and msg["scenario"]["tau_max"] == 0.15
+    assert seen.get(first) == "cancelled"
+
+
+def test_cancel_stops_a_solve(worker):
+    w, inbox = worker
+    w.submit("solve", PAPER_SCENARIO.with_(case="C4", n_knots=12).to_dict())
+    inbox.wait({"progress"})
+    w.cancel()
+    msg = inbox.wait({"cancelled", "done"})
+    assert msg["type"] == "cancelled"
+
+
+def test_infeasible_and_invalid_requests_are_reported(worker):
+    w, inbox = worker
+    w.submit("solve", PAPER_SCENARIO.with_(target=(4.0, -4.0, 4.0)).to_dict())
+    msg = inbox.wait({"infeasible", "done"})
+    assert msg["type"] == "infeasible" and msg["constraint"] == "reach"
+    assert "out of reach" in msg["message"]
+    bad = dict(PAPER_SCENARIO.to_dict(), tau_max=-1.0)
+    w.submit("solve", bad)
+    msg = inbox.wait({"invalid", "done"})
+    assert msg["type"] == "invalid" and msg["field"] == "tau_max"
+
+
+def test_dead_worker_is_replaced_and_owner_told(worker):
+    w, inbox = worker
+    pid = w.pid
+    w.crash_for_test()
+    msg = inbox.wait({"restarted"})
+    assert "exited" in msg["reason"]
+    assert w.pid != pid and w.ready.wait(60)
+    rid = w.submit("solve", PAPER_SCENARIO.with_(case="C3").to_dict())
+    assert inbox.wait({"done"})["id"] == rid
+
+
+def test_debouncer_coalesces_bursts():
+    calls = []
+    d = Debouncer(0.1, lambda: calls.append(time.monotonic()))
+    for _ in range(10):
+        d.trigger()
+        time.sleep(0.02)
+    assert d.pending
+    time.sleep(0.25)
+    assert len(calls) == 1 and not d.pending
+    d.trigger()
+    d.flush()
+    assert len(calls) == 2
+    d.trigger()
+    d.cancel()
+    time.sleep(0.2)
+    assert len(calls) == 2
+
+
+def test_figure_cursor_does_not_touch_the_data():
+    fig = {"data": [{"x": [0, 1], "y": [2, 3]}], "layout": {"shapes": [{"name": "band"}]}}
+    out = json.loads(FigureJson(fig).with_cursor(42.0).to_json())
+    assert out["data"] == fig["data"]
+    names = [s.get("name") for s in out["layout"]["shapes"]]
+    assert names == ["band", "cursor"] and out["layout"]["shapes"][1]["x0"] == 42.0
+    assert fig["layout"]["shapes"] == [{"name": "band"}]
+    again = json.loads(FigureJson(out).with_cursor(7.0).to_json())
+    assert [s["name"] for s in again["layout"]["shapes"]] == ["band", "cursor"]

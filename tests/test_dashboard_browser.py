@@ -1,0 +1,185 @@
+"""The dashboard in a real browser: headless Debian Chromium driven by Playwright.
+
+Screenshots go to ``test-artifacts/``. The server runs in this process (port 0, light mode),
+so the tests can compare what the page shows with the plan the server holds.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dmc.trajectory import COLUMNS, parse_trajectory_csv
+
+playwright = pytest.importorskip("playwright.sync_api")
+CHROMIUM = Path("/usr/bin/chromium")
+ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+ARTIFACTS = Path(__file__).resolve().parents[1] / "test-artifacts"
+pytestmark = pytest.mark.browser
+
+
+@pytest.fixture(scope="module")
+def dash():
+    from app.main import Dashboard
+
+    d = Dashboard(port=0, light=True)
+    assert d.default_plan(timeout=90) is not None
+    yield d
+    d.stop()
+
+
+@pytest.fixture(scope="module")
+def browser():
+    if not CHROMIUM.exists():
+        pytest.fail("Debian's chromium is not installed (make test installs it)")
+    with playwright.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=str(CHROMIUM), args=ARGS)
+        yield b
+        b.close()
+
+
+def _open(browser, dash):
+    before = set(dash.sessions)
+    page = browser.new_page(viewport={"width": 1500, "height": 1000}, accept_downloads=True)
+    page.goto(dash.url)
+    page.get_by_text("Solved C2").first.wait_for(timeout=60_000)
+    end = time.monotonic() + 10
+    while not set(dash.sessions) - before and time.monotonic() < end:
+        time.sleep(0.05)
+    (cid,) = set(dash.sessions) - before
+    return page, dash.sessions[cid]
+
+
+def _shot(page, name):
+    ARTIFACTS.mkdir(exist_ok=True)
+    page.screenshot(path=str(ARTIFACTS / f"{name}.png"))
+
+
+def _number_box(page, label):
+    uid = page.locator("label", has_text=label).first.get_attribute("for")
+    return page.locator(f'[id="{uid}"]').locator("xpath=..").locator("input").last
+
+
+def _set_number(page, label, value):
+    box = _number_box(page, label)
+    box.click()
+    box.fill(str(value))
+    box.press("Enter")
+
+
+def _wait(cond, timeout=60.0, what=""):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def _torque_band(page):
+    """±τ_max lines of the torque chart as the browser's plotly holds them."""
+    return page.evaluate(
+        """() => { const g = [...document.querySelectorAll('.js-plotly-plot')]
+              .find(e => e.layout && e.layout.yaxis && /wheel x/.test(e.layout.yaxis.title.text));
+            return g ? (g.layout.shapes || []).filter(s => s.name !== 'cursor')
+                         .map(s => s.y0) : null; }"""
+    )
+
+
+def test_loads_solved_and_plays(browser, dash):
+    page, session = _open(browser, dash)
+    assert session.result is not None and session.result["scenario"]["case"] == "C2"
+    page.locator(".js-plotly-plot .main-svg").first.wait_for(timeout=30_000)
+    t0 = session.t
+    time.sleep(1.5)
+    assert session.t != t0  # playing
+    p_ee = session.scene.body_position("end_effector")
+    assert np.all(np.isfinite(p_ee))
+    band = _torque_band(page)
+    assert band and max(band) == pytest.approx(0.2)
+    _shot(page, "01_loaded")
+    page.close()
+
+
+def test_change_torque_limit_and_case_through_the_gui(browser, dash):
+    page, session = _open(browser, dash)
+    shown = session.plans_shown
+    page.get_by_role("combobox", name="Case").click()
+    page.get_by_role("option", name="C1").click()
+    _set_number(page, "torque limit", 0.1)
+    _wait(
+        lambda: (
+            session.result["scenario"]["case"] == "C1"
+            and session.result["scenario"]["tau_max"] == 0.1
+        ),
+        what="the C1 plan at 0.1 N m",
+    )
+    assert session.plans_shown > shown
+    page.get_by_text("Solved C1").first.wait_for(timeout=30_000)
+    page.get_by_text("of 0.1 N m").first.wait_for(timeout=10_000)
+    _wait(
+        lambda: (_torque_band(page) or [0]) and max(_torque_band(page)) == pytest.approx(0.1),
+        timeout=20,
+        what="the torque chart's new limit band",
+    )
+    # the server's plan is the one the inputs ask for
+    s = session.result["scenario"]
+    assert s["target"] == [1.8, -1.8, 1.7] and s["v_final"] == [0.0031, 0.0033, -0.0025]
+    assert session.result["metrics"]["max_abs_tau_Nm"] <= 0.1 + 1e-9
+    _shot(page, "02_c1_tau_0.1")
+    page.close()
+
+
+def test_download_csv_matches_contract(browser, dash):
+    page, session = _open(browser, dash)
+    page.get_by_text("Export").first.click()
+    with page.expect_download(timeout=30_000) as dl:
+        page.get_by_role("button", name="Download trajectory CSV").click()
+    text = Path(dl.value.path()).read_text()
+    assert text.splitlines()[0].split(",") == list(COLUMNS)
+    tr = parse_trajectory_csv(text)
+    np.testing.assert_array_equal(tr.table(), np.asarray(session.result["table"]))
+    assert np.linalg.norm(tr.ee_pos[-1] - [1.8, -1.8, 1.7]) < 1e-3
+    with page.expect_download(timeout=30_000) as dl:
+        page.get_by_role("button", name="Download JSON sidecar").click()
+    assert '"scenario"' in Path(dl.value.path()).read_text()
+    page.close()
+
+
+def test_infeasible_target_keeps_last_good_plan(browser, dash):
+    page, session = _open(browser, dash)
+    good = session.result
+    _set_number(page, "grasp x", 4.0)
+    page.get_by_text("No feasible plan").first.wait_for(timeout=60_000)
+    page.get_by_text("out of reach").first.wait_for(timeout=5_000)
+    page.get_by_text("Last good plan").first.wait_for(timeout=5_000)
+    assert session.result is good  # the old solution stays
+    assert session.traj is not None
+    _shot(page, "03_infeasible")
+    page.close()
+
+
+def test_two_tabs_are_independent(browser, dash):
+    page1, s1 = _open(browser, dash)
+    page2, s2 = _open(browser, dash)
+    assert s1 is not s2 and s1.worker.pid != s2.worker.pid
+    page2.get_by_role("combobox", name="Case").click()
+    page2.get_by_role("option", name="C3").click()
+    _wait(lambda: s2.result["scenario"]["case"] == "C3", what="tab 2's C3 plan")
+    page2.get_by_text("Solved C3").first.wait_for(timeout=30_000)
+    assert s1.result["scenario"]["case"] == "C2"
+    assert page1.get_by_text("Solved C2").first.is_visible()
+    _shot(page2, "04_second_tab_c3")
+    page1.close()
+    page2.close()
