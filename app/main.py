@@ -56,6 +56,7 @@ class Dashboard:
         self.model = ChaserModel.from_urdf()
         self.sessions: dict[int, Session] = {}
         self._default: dict[str, Any] | None = None
+        self._pending_default: dict[str, Any] = {}
         self._default_ready = threading.Event()
         self._prewarm = SolveWorker(self._on_prewarm)
         self._prewarm.submit("solve", PAPER_SCENARIO.to_dict())
@@ -82,7 +83,9 @@ class Dashboard:
 
     def _on_prewarm(self, msg: dict[str, Any]) -> None:
         if msg["type"] == "done":
-            self._default = msg
+            self._pending_default = msg
+        elif msg["type"] == "figures":
+            self._default = dict(self._pending_default, figures=msg["figures"])
             self._default_ready.set()
             threading.Thread(target=self._prewarm.close, daemon=True).start()
 

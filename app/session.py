@@ -20,7 +20,7 @@ from app.figures import CHART_TITLES, FigureJson, placeholder
 from app.scene import ChaserScene
 from app.worker import SolveWorker
 from dmc import LIMITS, PAPER_SCENARIO, InputError, Scenario, Trajectory
-from dmc.export import scenario_from_sidecar
+from dmc.export import initial_guess_from_sidecar, scenario_from_sidecar
 from dmc.planner.scenario import CASE_DESCRIPTIONS, CASES
 
 if TYPE_CHECKING:
@@ -243,12 +243,14 @@ class Session:
             self._quiet -= 1
         self.scene.set_target(np.array(s.target))
 
-    def apply_scenario(self, s: Scenario) -> None:
-        """Load a whole scenario (preset, upload, tour) and solve it."""
+    def apply_scenario(self, s: Scenario, initial_guess: list | None = None) -> None:
+        """Load a whole scenario (preset, upload, tour) and solve it; an uploaded file's
+        recorded solver start, if any, reproduces its plan exactly."""
         self.scenario = s
         self.write_inputs(s)
         self.last_input_at = time.perf_counter()
-        self._request_solve(immediate=True, scenario=s)
+        self._debounce.cancel()
+        self._submit(s, initial_guess if initial_guess is not None else "default")
 
     def _on_preset(self, which: str) -> None:
         if which == "Paper scenario":
@@ -258,7 +260,9 @@ class Session:
 
     def _on_upload(self, uploaded: Any) -> None:
         try:
-            s = scenario_from_sidecar(uploaded.content.decode("utf-8"))
+            text = uploaded.content.decode("utf-8")
+            s = scenario_from_sidecar(text)
+            x0 = initial_guess_from_sidecar(json.loads(text))
             for label, field, idx, lo, hi, _st, unit in INPUTS.values():
                 v = getattr(s, field)
                 v = float(v[idx] if idx is not None else v)
@@ -268,11 +272,11 @@ class Session:
                         f"{label} = {v:g} {unit} is outside the dashboard's "
                         f"range [{lo:g}, {hi:g}] {unit}",
                     )
-        except (InputError, UnicodeDecodeError) as exc:
+        except (InputError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             self._notify("Scenario not loaded", f"{uploaded.name}: {exc}", "red")
             return
         self._notify("Scenario loaded", uploaded.name, "green")
-        self.apply_scenario(s)
+        self.apply_scenario(s, None if x0 is None else x0.tolist())
 
     # ================================================================ solving
     def _request_solve(self, immediate: bool = False, scenario: Scenario | None = None) -> None:
@@ -282,7 +286,9 @@ class Session:
         else:
             self._debounce.trigger()
 
-    def _submit(self, scenario: Scenario | None = None) -> None:
+    def _submit(self, scenario: Scenario | None = None, start: list | str | None = None) -> None:
+        """Post a solve. ``start``: None warm-starts from the last plan of the same case,
+        "default" uses the default initial guess, a list is the solver's x0."""
         if self.closed:
             return
         try:
@@ -291,17 +297,20 @@ class Session:
             self.input_msg.content = f"**Not solved:** {exc}"
             return
         self.input_msg.content = ""
-        warm = None
+        warm = start if isinstance(start, list) else None
         if (
-            self.result is not None
+            start is None
+            and self.result is not None
             and self.result["scenario"]["case"] == s.case
-            and (self.result["scenario"]["n_knots"] == s.n_knots)
+            and self.result["scenario"]["n_knots"] == s.n_knots
         ):
             warm = self.result["x"]
         with self._lock:
             self.scenario = s
             self.solving_id = self.worker.submit("solve", s.to_dict(), warm)
-        self.events.append((time.perf_counter(), "submit", s.to_dict()))
+        self.events.append(
+            (time.perf_counter(), "submit", dict(s.to_dict(), warm=warm is not None))
+        )
         self.status.content = f"**Solving {s.case}...**"
         self.progress.visible = True
         self.progress.value = 5.0
@@ -351,6 +360,9 @@ class Session:
             return
         if msg.get("id") != self.solving_id:
             return  # stale
+        if kind == "figures":
+            self._set_figures(msg["figures"])
+            return
         if kind == "progress":
             self.status.content = (
                 f"**Solving {self.scenario.case}**: iteration {msg['iteration']}, "
@@ -396,10 +408,7 @@ class Session:
         self.scene.set_plan(traj, ghost, np.asarray(s.v_final))
         if from_input and self.last_input_at is not None:
             self.latencies.append(time.perf_counter() - self.last_input_at)
-        for key, fig in msg.get("figures", {}).items():
-            if key in self.plots:
-                self._figs[key] = FigureJson.compact(fig)
-                self.plots[key].figure = self._figs[key].with_cursor(0.0)  # type: ignore[assignment]
+        self._set_figures(msg.get("figures", {}))
         rep = msg["report"]
         self.status.content = (
             f"**Solved {s.case}** in {rep['solve_s']:.2f} s, {rep['iterations']} iterations."
@@ -408,6 +417,14 @@ class Session:
         with self.plan_ready:
             self.plans_shown += 1
             self.plan_ready.notify_all()
+
+    def _set_figures(self, figures: dict[str, Any]) -> None:
+        for key, fig in figures.items():
+            if key in self.plots:
+                self._figs[key] = FigureJson.compact(fig)
+                self.plots[key].figure = self._figs[key].with_cursor(self.t)  # type: ignore[assignment]
+        if figures:
+            self.events.append((time.perf_counter(), "charts", None))
 
     def _render_results(self) -> None:
         if self.result is None:
@@ -473,7 +490,11 @@ class Session:
             data = json.dumps(self.result["sidecar"], indent=2).encode()
         else:
             name = f"dmc_scenario_{case}.json"
-            data = json.dumps({"scenario": self.result["scenario"]}, indent=2).encode()
+            body = {
+                "scenario": self.result["scenario"],
+                "initial_guess": self.result["sidecar"]["initial_guess"],
+            }
+            data = json.dumps(body, indent=2).encode()
         self.client.send_file_download(name, data, save_immediately=True)
 
     # ================================================================ playback

@@ -76,10 +76,16 @@ def _serve(conn: Connection, latest: Any) -> None:  # runs in the child process
             "pivots": None if res.pivots is None else list(res.pivots),
             "sidecar": sidecar(res),
         }
-        if want_figures:
+        if want_figures:  # the animation can start before the charts are built
             out["ghost"] = without_wheels(model, res.trajectory).table()
+            out["total_s"] = time.perf_counter() - t0
+            conn.send(out)
             figs = all_figures(model, {scenario.case: res.trajectory}, scenario)
-            out["figures"] = {k: json.loads(f.to_json()) for k, f in figs.items()}
+            return {
+                "type": "figures",
+                "id": rid,
+                "figures": {k: json.loads(f.to_json()) for k, f in figs.items()},
+            }
         out["total_s"] = time.perf_counter() - t0
         return out
 
@@ -151,9 +157,9 @@ class SolveWorker:
 
     Args:
         on_message: called on a background thread with every message from the worker
-            (``progress``, ``done``, ``compared``, ``infeasible``, ``invalid``, ``error``,
-            ``cancelled``) and with ``{"type": "restarted", "reason": ...}`` after a
-            replacement.
+            (``progress``, ``done`` then ``figures`` for a solve, ``compared``, ``infeasible``,
+            ``invalid``, ``error``, ``cancelled``) and with
+            ``{"type": "restarted", "reason": ...}`` after a replacement.
     """
 
     _ids = itertools.count(1)

@@ -47,7 +47,10 @@ def test_solve_reports_progress_then_result(worker):
     done = inbox.wait({"done"})
     assert done["id"] == rid and done["scenario"]["case"] == "C3"
     assert done["metrics"]["final_position_error_m"] < 1e-3
-    assert set(done["figures"]) >= {"torque", "joint_rates", "position", "attitude", "momentum"}
+    assert done["ghost"].shape == done["table"].shape  # the no-DMC contrast comes along
+    figs = inbox.wait({"figures"})  # charts follow, so the animation need not wait for them
+    assert figs["id"] == rid
+    assert set(figs["figures"]) >= {"torque", "joint_rates", "position", "attitude", "momentum"}
 
 
 def test_latest_request_wins(worker):

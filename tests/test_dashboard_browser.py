@@ -183,3 +183,59 @@ def test_two_tabs_are_independent(browser, dash):
     _shot(page2, "04_second_tab_c3")
     page1.close()
     page2.close()
+
+
+def test_scenario_json_round_trip_through_upload(browser, dash, tmp_path):
+    page, session = _open(browser, dash)
+    page.get_by_role("combobox", name="Case").click()
+    page.get_by_role("option", name="C3").click()
+    _set_number(page, "final time t_f", 120)
+    _wait(
+        lambda: (
+            session.result["scenario"]["case"] == "C3" and session.result["scenario"]["t_f"] == 120
+        ),
+        what="the C3 plan",
+    )
+    page.get_by_text("Export").first.click()
+    with page.expect_download(timeout=30_000) as dl:
+        page.get_by_role("button", name="Download scenario JSON").click()
+    saved = tmp_path / "scenario.json"
+    saved.write_text(Path(dl.value.path()).read_text())
+    page2, s2 = _open(browser, dash)
+    assert s2.result["scenario"]["case"] == "C2"
+    page2.get_by_text("Export").first.click()
+    page2.locator('input[type="file"]').first.set_input_files(str(saved))
+    _wait(lambda: s2.result["scenario"] == session.result["scenario"], what="the uploaded plan")
+    a, b = np.asarray(s2.result["table"]), np.asarray(session.result["table"])
+    np.testing.assert_allclose(a, b, atol=1e-9)  # the same plan
+    page2.get_by_text("Scenario loaded").first.wait_for(timeout=10_000)
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"scenario": {"tau_max": "lots"}}')
+    page2.locator('input[type="file"]').first.set_input_files(str(bad))
+    page2.get_by_text("Scenario not loaded").first.wait_for(timeout=10_000)
+    assert s2.result["scenario"] == session.result["scenario"]
+    page.close()
+    page2.close()
+
+
+def test_compare_three_cases(browser, dash):
+    page, session = _open(browser, dash)
+    page.get_by_text("Compare C1 / C2 / C3").first.click()
+    page.get_by_role("button", name="Solve all three cases").click()
+    page.get_by_text("Paths in the scene").first.wait_for(timeout=60_000)
+    assert set(session.compare_rows) == {"C1", "C2", "C3"}
+    assert set(session.scene.compare_paths) == {"C1", "C2", "C3"}
+    _shot(page, "05_compare")
+    page.close()
+
+
+def test_presentation_mode_and_tour(browser, dash):
+    page, session = _open(browser, dash)
+    page.get_by_text("Presentation", exact=True).first.click()
+    page.get_by_role("button", name="Guided tour: C1, then C2, then C3").click()
+    page.get_by_text("Step 1 of 3").first.wait_for(timeout=30_000)
+    _wait(lambda: session.result["scenario"]["case"] == "C1", what="the tour's C1 plan")
+    assert session.present.value and not session.scene.gizmo.visible
+    time.sleep(2)
+    _shot(page, "06_presentation")
+    page.close()

@@ -111,3 +111,20 @@ def test_scenario_json_errors():
         scenario_from_sidecar("{")
     with pytest.raises(InputError, match="expected a number"):
         scenario_from_sidecar({"tau_max": "high"})
+
+
+def test_sidecar_repeats_a_warm_started_plan_exactly(model, paper_plans):
+    """A run can be repeated from its sidecar, warm-started ones included."""
+    from dmc import plan
+    from dmc.export import initial_guess_from_sidecar, sidecar
+
+    moved = paper_plans["C1"].scenario.with_(target=(1.81, -1.8, 1.69))
+    first = plan(model, moved, warm_start=paper_plans["C1"].x)
+    side = json.loads(json.dumps(sidecar(first)))
+    assert side["initial_guess"] is not None
+    again = plan(model, scenario_from_sidecar(side), warm_start=initial_guess_from_sidecar(side))
+    np.testing.assert_array_equal(again.trajectory.table(), first.trajectory.table())
+    cold = sidecar(paper_plans["C1"])
+    assert cold["initial_guess"] is None
+    again = plan(model, scenario_from_sidecar(cold), warm_start=initial_guess_from_sidecar(cold))
+    np.testing.assert_array_equal(again.trajectory.table(), paper_plans["C1"].trajectory.table())

@@ -8,6 +8,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from dmc import __version__
 from dmc.errors import InputError
 from dmc.planner.scenario import Scenario
@@ -24,6 +26,9 @@ def sidecar(result: PlanResult) -> dict[str, Any]:
         "solver": result.report.to_dict(),
         "metrics": result.metrics.to_dict(),
         "c3_pivot_joints": None if result.pivots is None else [p + 1 for p in result.pivots],
+        # the solver's start when it was warm-started (null: the default initial guess); with
+        # it, solving the scenario again gives this plan exactly
+        "initial_guess": result.x0.tolist() if result.report.warm_started else None,
         "units": "SI: m, s, kg, rad, N m; inertial frame = base frame at t = 0",
     }
 
@@ -31,6 +36,17 @@ def sidecar(result: PlanResult) -> dict[str, Any]:
 def save_plan(path: str | Path, result: PlanResult) -> Path:
     """Write the trajectory CSV and its sidecar atomically; returns the CSV path."""
     return write_trajectory(path, result.trajectory, sidecar(result))
+
+
+def initial_guess_from_sidecar(data: dict[str, Any]) -> np.ndarray | None:
+    """The recorded solver start of a sidecar or scenario file (None: the default guess)."""
+    x0 = data.get("initial_guess") if isinstance(data, dict) else None
+    if x0 is None:
+        return None
+    a = np.asarray(x0, dtype=float) if isinstance(x0, list) else np.array([np.nan])
+    if a.ndim != 1 or not np.all(np.isfinite(a)):
+        raise InputError("initial_guess", "expected a list of finite numbers or null")
+    return a
 
 
 def scenario_from_sidecar(data: dict[str, Any] | str) -> Scenario:

@@ -81,7 +81,9 @@ class PlanResult(NamedTuple):
     Attributes:
         scenario: the request; trajectory: the samples; metrics: Table 2 and the checks;
         report: the solver report; x: the solution (warm start for the next solve);
-        pivots: joints that move in C3 (0-based), else None.
+        pivots: joints that move in C3 (0-based), else None;
+        x0: where the solver started. The path-length optimum is flat, so the plan depends on
+        it: a warm-started plan is repeated exactly only from the same x0 (the sidecar keeps it).
     """
 
     scenario: Scenario
@@ -90,6 +92,7 @@ class PlanResult(NamedTuple):
     report: SolverReport
     x: NDArray[np.floating]
     pivots: tuple[int, int, int] | None
+    x0: NDArray[np.floating]
 
 
 def _violation(eq: NDArray, ineq: NDArray) -> float:
@@ -175,7 +178,7 @@ def solve(
     )
     metrics = plan_metrics(problem.model, problem.scenario, traj)
     check_feasible(problem, traj, metrics, report)
-    return PlanResult(problem.scenario, traj, metrics, report, x, problem.pivots)
+    return PlanResult(problem.scenario, traj, metrics, report, x, problem.pivots, problem.x0)
 
 
 def check_feasible(problem: Problem, traj: Trajectory, m: Metrics, report: SolverReport) -> None:
