@@ -47,12 +47,10 @@ class Dashboard:
 
     Args:
         host, port: where to listen (port 0 picks a free one; a taken port is an error).
-        light: no HDRI environment map (fast under software WebGL: tests, old laptops).
     """
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 8080, light: bool = False) -> None:
+    def __init__(self, host: str = "127.0.0.1", port: int = 8080) -> None:
         _check_port(host, port)
-        self.light = light
         self.model = ChaserModel.from_urdf()
         self.sessions: dict[int, Session] = {}
         self._default: dict[str, Any] | None = None
@@ -115,13 +113,12 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="dmc-dashboard", description=__doc__.splitlines()[0])
     ap.add_argument("--host", default="127.0.0.1", help="interface to listen on (default loopback)")
     ap.add_argument("--port", type=int, default=8080, help="TCP port (default 8080)")
-    ap.add_argument("--light", action="store_true", help="no HDRI lighting (software WebGL)")
     a = ap.parse_args(argv)
     if not 0 <= a.port <= 65535:
         print(f"dmc-dashboard: error: --port {a.port} is outside 0..65535", file=sys.stderr)
         return 2
     try:
-        dash = Dashboard(a.host, a.port, light=a.light)
+        dash = Dashboard(a.host, a.port)
     except PortInUseError as exc:
         print(f"dmc-dashboard: error: {exc}", file=sys.stderr)
         return 2

@@ -76,12 +76,13 @@ class Session:
         self._figs: dict[str, FigureJson] = {}
         self._tour: threading.Thread | None = None
 
-        if dash.light:  # no HDRI: a sun and some earthshine instead
-            client.scene.configure_environment_map(None)
-            client.scene.add_light_ambient("/lights/ambient", intensity=0.9)
-            client.scene.add_light_directional(
-                "/lights/sun", intensity=2.2, wxyz=(0.88, 0.28, -0.36, 0.12)
-            )
+        # space lighting: a sun and some earthshine, no HDRI (which also keeps software
+        # WebGL fast)
+        client.scene.configure_environment_map(None)
+        client.scene.add_light_ambient("/lights/ambient", intensity=0.9)
+        client.scene.add_light_directional(
+            "/lights/sun", intensity=2.2, wxyz=(0.88, 0.28, -0.36, 0.12)
+        )
         self.scene = ChaserScene(client, self.model)
         self._build_gui()
         self.scene.set_target(np.array(self.scenario.target))

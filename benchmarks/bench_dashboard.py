@@ -39,7 +39,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--trials", type=int, default=10)
     a = ap.parse_args()
-    dash = Dashboard(port=0, light=True)
+    dash = Dashboard(port=0)
     dash.default_plan(timeout=120)
     loads, server_lat, browser_lat = [], [], []
     with sync_playwright() as p:

@@ -33,7 +33,7 @@ pytestmark = pytest.mark.browser
 def dash():
     from app.main import Dashboard
 
-    d = Dashboard(port=0, light=True)
+    d = Dashboard(port=0)
     assert d.default_plan(timeout=90) is not None
     yield d
     d.stop()
