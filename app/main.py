@@ -1,6 +1,6 @@
 """``dmc-dashboard``: serve the mission planner's dashboard (see ../shared/contract.md).
 
-dmc-dashboard [--host 127.0.0.1] [--port 8080] [--light]
+dmc-dashboard [--host 127.0.0.1] [--port 8080]
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The dashboard in a real browser: headless Debian Chromium driven by Playwright.
 
-Screenshots go to ``test-artifacts/``. The server runs in this process (port 0, light mode),
+Screenshots go to ``test-artifacts/``. The server runs in this process (port 0),
 so the tests can compare what the page shows with the plan the server holds.
 """
 
