@@ -35,7 +35,11 @@ class FigureJson:
         layout.pop("title", None)
         layout["margin"] = {"l": 50, "r": 8, "t": 8, "b": 40}
         layout["legend"] = {"orientation": "h", "y": -0.12, "x": 0, "font": {"size": 10}}
-        layout["font"] = {"size": 10}
+        layout["font"] = {"size": 9}
+        for key, ax in list(layout.items()):  # short axis titles: the tab says what is plotted
+            if key.startswith("yaxis") and isinstance(ax, dict) and "title" in ax:
+                text = ax["title"].get("text", "") if isinstance(ax["title"], dict) else ""
+                layout[key] = dict(ax, title={"text": text, "font": {"size": 9}, "standoff": 2})
         return cls(dict(fig, layout=layout))
 
     def with_cursor(self, t: float | None) -> FigureJson:

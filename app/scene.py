@@ -27,7 +27,7 @@ COLORS = {
     "stripe": (250, 250, 250),
     "target": (205, 210, 220),
     "path": (255, 196, 0),
-    "ghost": (150, 150, 160),
+    "ghost": (235, 90, 90),
     "v_des": (60, 200, 90),
     "v_got": (230, 60, 160),
     "C1": (31, 119, 180),
@@ -96,7 +96,7 @@ class ChaserScene:
                 )
             if name != "base" and not name.startswith("rw"):
                 self._ghost[b] = sc.add_mesh_simple(
-                    f"/ghost/{name}", v, f, color=COLORS["ghost"], opacity=0.35, visible=False
+                    f"/ghost/{name}", v, f, color=COLORS["ghost"], opacity=0.5, visible=False
                 )
         bv, bf = _mesh(model.visual_mesh[0])
         self._ghost[0] = sc.add_mesh_simple(
@@ -133,6 +133,9 @@ class ChaserScene:
     def set_plan(self, traj: Trajectory, ghost: Trajectory | None, v_final: np.ndarray) -> None:
         """Show a new plan: its end-effector path, the velocity arrows, and frame 0."""
         self.traj, self.ghost_traj = traj, ghost
+        self._ghost_miss = (
+            0.0 if ghost is None else float(np.linalg.norm(ghost.ee_pos[-1] - traj.ee_pos[-1]))
+        )
         sc = self.client.scene
         pts = traj.ee_pos
         tip = pts[-1]
@@ -200,6 +203,7 @@ class ChaserScene:
 
     # -- playback ------------------------------------------------------------------------
     _t = 0.0
+    _ghost_miss = 0.0
 
     def show_frame(self, t: float) -> None:
         """Move every body to its planned pose at time t [s] (and the ghost if shown)."""
@@ -223,7 +227,10 @@ class ChaserScene:
                     h.position = tuple(ghost.p[b])
                     h.wxyz = tuple(gw[b])
                 angle = math.degrees(2 * math.acos(min(1.0, abs(float(gw[0][0])))))
-                self.ghost_label.text = f"without wheels the base has turned {angle:.2f}°"
+                self.ghost_label.text = (
+                    f"without wheels: base turned {angle:.2f}°, grasp missed by "
+                    f"{self._ghost_miss * 100:.1f} cm"
+                )
 
     def body_position(self, name: str) -> np.ndarray:
         """Current world position of a body's scene node (for tests)."""

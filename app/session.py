@@ -158,7 +158,7 @@ class Session:
             for key, title in CHART_TITLES.items():
                 with tabs.add_tab(title):
                     self._figs[key] = placeholder(title)
-                    self.plots[key] = gui.add_plotly(self._figs[key], aspect=0.8)  # type: ignore[arg-type]
+                    self.plots[key] = gui.add_plotly(self._figs[key], aspect=1.15)  # type: ignore[arg-type]
         with gui.add_folder("Compare C1 / C2 / C3", expand_by_default=False):
             self.compare_btn = gui.add_button("Solve all three cases")
             self.compare_btn.on_click(lambda ev: self.compare())

@@ -120,12 +120,12 @@ def test_change_torque_limit_and_case_through_the_gui(browser, dash):
     _set_number(page, "torque limit", 0.1)
     _wait(
         lambda: (
-            session.result["scenario"]["case"] == "C1"
+            session.plans_shown > shown
+            and session.result["scenario"]["case"] == "C1"
             and session.result["scenario"]["tau_max"] == 0.1
         ),
         what="the C1 plan at 0.1 N m",
     )
-    assert session.plans_shown > shown
     page.get_by_text("Solved C1").first.wait_for(timeout=30_000)
     page.get_by_text("of 0.1 N m").first.wait_for(timeout=10_000)
     _wait(

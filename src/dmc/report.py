@@ -27,7 +27,9 @@ PAPER_TABLE2 = {
 
 
 def run_cases(model: ChaserModel, cases=("C1", "C2", "C3")) -> dict[str, PlanResult]:
-    """Plan each case on the paper's scenario (same initial guess for all)."""
+    """Plan each case on the paper's scenario (same initial guess for all). One solve runs
+    first, untimed, so that the solve times exclude loading the compiled kernels."""
+    plan(model, PAPER_SCENARIO.with_(case="C3"))
     return {c: plan(model, PAPER_SCENARIO.with_(case=c)) for c in cases}
 
 
@@ -112,9 +114,10 @@ lengths, joint axes or mounting point, and no final time. Our arm (docs/model.md
 {straight:.3f} m from the target, so every case's path is close to that straight line; the paper's
 paths are 0.70 m. We plan with t_f = {PAPER_SCENARIO.t_f:g} s.</li>
 <li><b>Sr is far smaller here</b> (a few N m against 52-84): with t_f = {PAPER_SCENARIO.t_f:g} s our
-wheels need at most {max_tau:.3f} N m, well inside ±{PAPER_SCENARIO.tau_max:g} N m, while the
-paper's sums imply |τ_r| near its limit for hundreds of samples, i.e. a faster manoeuvre, a finer
-sampling of the sum, or both. The paper states neither.</li>
+wheels need at most {max_tau:.3f} N m, well inside ±{PAPER_SCENARIO.tau_max:g} N m. With
+|τ_r,k| ≤ 0.2 N m per wheel, |τ_r| ≤ 0.35 N m per sample, so the paper's Sr = 52-84 needs at
+least 150-245 samples at the limit: its sum ran over finer samples than 1 s, or its manoeuvre
+pushed the wheels much harder than ours. The paper states neither its t_f nor its Δt.</li>
 <li><b>Sm</b> is reported in rad/s and deg/s: the paper's values (9-15) match deg/s summed over
 1 s samples for a manoeuvre of about 100 s. Our C1
 need not move more than the others, as the orderings above explain.</li>
@@ -140,7 +143,7 @@ def write_report(out_dir: str | Path, model: ChaserModel | None = None) -> Path:
         parts.append(pio.to_html(fig, full_html=False, include_plotlyjs=(i == 0)))
     order_rows = "".join(
         f"<tr><td>{html.escape(name)}</td><td>{'holds' if ok else 'does not hold'}</td>"
-        f"<td>{html.escape(why)}</td></tr>"
+        f"<td class=text>{html.escape(why)}</td></tr>"
         for name, ok, why in orderings(results)
     )
     s = PAPER_SCENARIO
@@ -148,12 +151,14 @@ def write_report(out_dir: str | Path, model: ChaserModel | None = None) -> Path:
 <title>dmc reproduce: section 5 of the DMC paper</title>
 <style>body{{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}}
 table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #ccc;padding:4px 8px;
-text-align:right}}th{{background:#f3f3f3}}td:first-child{{text-align:left}}</style></head><body>
+text-align:right}}th{{background:#f3f3f3}}td:first-child,td.text{{text-align:left}}</style></head><body>
 <h1>Reactionless approach trajectories: the paper's section 5 with our model</h1>
 <p>Scenario: target r_h^des = {list(s.target)} m, v_h^des = {list(s.v_final)} m/s,
 |τ_r| ≤ {s.tau_max} N m, φ_m(t_0) = [-10, 20, 25, -35, -160, 30, 20] deg, wheels at rest,
 t_f = {s.t_f:g} s. All three cases start from the same initial guess.</p>
 <h2>Table 2</h2>{table2_html(results)}
+<p>Solve times are wall-clock seconds on the machine that wrote this report (SLSQP with exact
+complex-step gradients; see benchmarks/bench_plan.py).</p>
 <h2>The paper's orderings</h2><table><tr><th>claim</th><th>here</th><th>why</th></tr>
 {order_rows}</table>
 <h2>Where and why our numbers differ</h2>{differences_html(results)}
