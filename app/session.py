@@ -75,6 +75,7 @@ class Session:
         self._last_cursor = 0.0
         self._figs: dict[str, FigureJson] = {}
         self._tour: threading.Thread | None = None
+        self._tour_note: Any = None
 
         # space lighting: a sun and some earthshine, no HDRI (which also keeps software
         # WebGL fast)
@@ -209,8 +210,10 @@ class Session:
             return
         self.last_input_at = time.perf_counter()
         self.case_help.content = f"<small>{CASE_DESCRIPTIONS.get(str(self.case.value), '')}</small>"
-        if key in ("tx", "ty", "tz"):
-            self.scene.set_target(np.array([self.inputs[k].value for k in ("tx", "ty", "tz")]))
+        target = np.array([float(self.inputs[k].value) for k in ("tx", "ty", "tz")])
+        lo, hi = INPUTS["tx"][3], INPUTS["tx"][4]
+        if key in ("tx", "ty", "tz") and np.all((target >= lo) & (target <= hi)):
+            self.scene.set_target(target)
         self._request_solve()
 
     def _on_gizmo(self, event: Any) -> None:
@@ -591,6 +594,7 @@ class Session:
             if self.closed:
                 return
             self.caption.content = f"### Step {i + 1} of 3\n{text}"
+            self._tour_caption(f"Step {i + 1} of 3", text)
             n = self.plans_shown
             self.apply_scenario(PAPER_SCENARIO.with_(case=case))
             if not self.wait_for_plan(n + 1, timeout=60):
@@ -601,9 +605,16 @@ class Session:
             end = time.monotonic() + (traj.t[-1] / 20.0 if traj is not None else 5.0) + 1.0
             while time.monotonic() < end and not self.closed:
                 time.sleep(0.1)
-        self.caption.content = (
-            "### Tour done\nThe base attitude stayed fixed in all three "
-            "cases: Distributed Momentum Control at work."
+        done = "The base attitude stayed fixed in all three cases: Distributed Momentum Control."
+        self.caption.content = f"### Tour done\n{done}"
+        self._tour_caption("Tour done", done)
+
+    def _tour_caption(self, title: str, text: str) -> None:
+        """The step's caption over the scene (a notification that stays until the next)."""
+        if self._tour_note is not None:
+            self._tour_note.remove()
+        self._tour_note = self.client.add_notification(
+            title, text.replace("**", ""), with_close_button=False, color="orange"
         )
 
     def _fly_camera(self, step: int) -> None:

@@ -14,17 +14,8 @@ import argparse
 import statistics
 import time
 
+from app.browser import CHROMIUM, CHROMIUM_ARGS, number_box
 from playwright.sync_api import sync_playwright
-
-ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
 
 
 def _stats(xs: list[float]) -> str:
@@ -43,7 +34,7 @@ def main() -> None:
     dash.default_plan(timeout=120)
     loads, server_lat, browser_lat = [], [], []
     with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=ARGS)
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
         for _ in range(3):
             page = browser.new_page(viewport={"width": 1500, "height": 1000})
             t0 = time.perf_counter()
@@ -57,8 +48,7 @@ def main() -> None:
         page.get_by_text("Solved C2").first.wait_for(timeout=60_000)
         time.sleep(2.0)
         session = next(iter(dash.sessions.values()))
-        uid = page.locator("label", has_text="torque limit").first.get_attribute("for")
-        box = page.locator(f'[id="{uid}"]').locator("xpath=..").locator("input").last
+        box = number_box(page, "torque limit")
         for k in range(a.trials):
             value = 0.2 - 0.005 * (k + 1)
             n = session.plans_shown

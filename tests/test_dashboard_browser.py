@@ -11,20 +11,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from app.browser import CHROMIUM as CHROMIUM_PATH
+from app.browser import CHROMIUM_ARGS, set_number
 
 from dmc.trajectory import COLUMNS, parse_trajectory_csv
 
 playwright = pytest.importorskip("playwright.sync_api")
-CHROMIUM = Path("/usr/bin/chromium")
-ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
+CHROMIUM = Path(CHROMIUM_PATH)
 ARTIFACTS = Path(__file__).resolve().parents[1] / "test-artifacts"
 pytestmark = pytest.mark.browser
 
@@ -44,7 +37,7 @@ def browser():
     if not CHROMIUM.exists():
         pytest.fail("Debian's chromium is not installed (make test installs it)")
     with playwright.sync_playwright() as p:
-        b = p.chromium.launch(executable_path=str(CHROMIUM), args=ARGS)
+        b = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
         yield b
         b.close()
 
@@ -64,18 +57,6 @@ def _open(browser, dash):
 def _shot(page, name):
     ARTIFACTS.mkdir(exist_ok=True)
     page.screenshot(path=str(ARTIFACTS / f"{name}.png"))
-
-
-def _number_box(page, label):
-    uid = page.locator("label", has_text=label).first.get_attribute("for")
-    return page.locator(f'[id="{uid}"]').locator("xpath=..").locator("input").last
-
-
-def _set_number(page, label, value):
-    box = _number_box(page, label)
-    box.click()
-    box.fill(str(value))
-    box.press("Enter")
 
 
 def _wait(cond, timeout=60.0, what=""):
@@ -117,7 +98,7 @@ def test_change_torque_limit_and_case_through_the_gui(browser, dash):
     shown = session.plans_shown
     page.get_by_role("combobox", name="Case").click()
     page.get_by_role("option", name="C1").click()
-    _set_number(page, "torque limit", 0.1)
+    set_number(page, "torque limit", 0.1)
     _wait(
         lambda: (
             session.plans_shown > shown
@@ -160,7 +141,7 @@ def test_download_csv_matches_contract(browser, dash):
 def test_infeasible_target_keeps_last_good_plan(browser, dash):
     page, session = _open(browser, dash)
     good = session.result
-    _set_number(page, "grasp x", 4.0)
+    set_number(page, "grasp x", 4.0)
     page.get_by_text("No feasible plan").first.wait_for(timeout=60_000)
     page.get_by_text("out of reach").first.wait_for(timeout=5_000)
     page.get_by_text("Last good plan").first.wait_for(timeout=5_000)
@@ -189,7 +170,7 @@ def test_scenario_json_round_trip_through_upload(browser, dash, tmp_path):
     page, session = _open(browser, dash)
     page.get_by_role("combobox", name="Case").click()
     page.get_by_role("option", name="C3").click()
-    _set_number(page, "final time t_f", 120)
+    set_number(page, "final time t_f", 120)
     _wait(
         lambda: (
             session.result["scenario"]["case"] == "C3" and session.result["scenario"]["t_f"] == 120
@@ -238,4 +219,33 @@ def test_presentation_mode_and_tour(browser, dash):
     assert session.present.value and not session.scene.gizmo.visible
     time.sleep(2)
     _shot(page, "06_presentation")
+    page.close()
+
+
+def test_out_of_range_input_is_refused_with_a_message(browser, dash):
+    page, session = _open(browser, dash)
+    good = session.result
+    set_number(page, "grasp z", 9)
+    page.get_by_text("outside the allowed range [-4, 4] m").first.wait_for(timeout=10_000)
+    time.sleep(0.5)
+    assert session.result is good
+    assert not [e for e in session.events if e[1] == "submit" and e[2]["target"][2] == 9]
+    page.close()
+
+
+def test_gizmo_drag_end_replans_at_the_new_grasp_point(browser, dash):
+    """The gizmo's drag events (as viser delivers them) move the target; the plan follows on
+    release only."""
+    from types import SimpleNamespace
+
+    page, session = _open(browser, dash)
+    n = session.plans_shown
+    target = SimpleNamespace(position=(1.75, -1.85, 1.72))
+    session._on_gizmo(SimpleNamespace(target=target, phase="update"))
+    time.sleep(0.6)
+    assert not [e for e in session.events if e[1] == "submit"]
+    session._on_gizmo(SimpleNamespace(target=target, phase="end"))
+    assert session.wait_for_plan(n + 1, timeout=60)
+    assert session.result["scenario"]["target"] == [1.75, -1.85, 1.72]
+    assert float(session.inputs["tx"].value) == 1.75  # the sliders follow the gizmo
     page.close()

@@ -26,9 +26,6 @@ Array = NDArray
 INVERSES = ("pinv", "basic")
 
 
-_mv = mv
-
-
 def wheel_rates_from_arm(Ht_bm: Array, Ht_br: Array, dq_arm: Array) -> Array:
     """Eq. (4): φ̇_r (..., 3) [rad/s] from φ̇_m (..., 7) [rad/s]."""
     return -solve3(Ht_br, mv(Ht_bm, dq_arm))
@@ -75,11 +72,11 @@ def arm_rates_from_wheels(
         pivots: for ``"basic"``, the three joints that move; by default chosen by
             :func:`qr_pivots` (then ``Ht_bm`` must be a single real (3, 7) matrix).
     """
-    rhs = -_mv(Ht_br, dq_rw)
+    rhs = -mv(Ht_br, dq_rw)
     if inverse == "pinv":
-        dq = _mv(pseudoinverse(Ht_bm), rhs)
+        dq = mv(pseudoinverse(Ht_bm), rhs)
         if zeta_dot is not None:
-            dq = dq + _mv(null_space_projector(Ht_bm), zeta_dot)
+            dq = dq + mv(null_space_projector(Ht_bm), zeta_dot)
         return dq
     if inverse == "basic":
         if zeta_dot is not None:

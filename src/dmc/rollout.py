@@ -21,8 +21,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dmc.dmc_maps import arm_rates_from_wheels, wheel_rates_from_arm, wheel_torques
+from dmc.kinematics import center_of_mass, end_effector_jacobian, link_poses
 from dmc.model import ChaserModel
-from dmc.momentum import dmc_kinematics, momentum_matrices
+from dmc.momentum import base_velocity, dmc_kinematics, momentum_matrices
 from dmc.rotations import exp_so3, wxyz_from_matrix
 from dmc.trajectory import Trajectory
 
@@ -140,8 +141,6 @@ def free_floating_attitude(
     R[0] = np.eye(3)
     for k in range(len(t) - 1):
         R[k + 1] = R[k] @ exp_so3((t[k + 1] - t[k]) * 0.5 * (omega[k] + omega[k + 1]))
-    from dmc.kinematics import center_of_mass, link_poses
-
     c_rel = center_of_mass(model, link_poses(model, q))  # in base frame, base at origin
     p = c_rel[0] - np.einsum("nij,nj->ni", R, c_rel)
     return R, p
@@ -157,8 +156,6 @@ def without_wheels(model: ChaserModel, traj: Trajectory) -> Trajectory:
 
     Base attitude from :func:`free_floating_attitude`; end effector by forward kinematics.
     """
-    from dmc.kinematics import end_effector_jacobian, link_poses
-
     q, dq = joint_state(traj)
     q[:, model.wheels] = traj.q_rw[0]
     dq[:, model.wheels] = 0.0
@@ -167,8 +164,6 @@ def without_wheels(model: ChaserModel, traj: Trajectory) -> Trajectory:
     ee = poses.p[:, model.ee_body]
     mm = momentum_matrices(model, q, R, p, poses=poses)
     omega_w = np.einsum("nij,nj->ni", R, base_angular_velocity(model, q, dq))
-    from dmc.momentum import base_velocity
-
     v_b = base_velocity(mm, omega_w, dq, model)
     v_ee = (
         v_b

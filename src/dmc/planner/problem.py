@@ -87,7 +87,15 @@ class Problem:
     pivots: tuple[int, int, int] | None
     x0: Array
     q_reach: Array
-    _memo: dict = field(default_factory=dict, repr=False)
+    _memo: dict = field(default_factory=dict, repr=False)  # last evaluations, by x
+    _basis_memo: dict = field(default_factory=dict, repr=False)  # basis matrices, by grid
+
+    def _basis_at(self, t: Array) -> tuple[Array, Array]:
+        """(B(t), A(t)) of the rate basis at times t, computed once per grid."""
+        key = t.tobytes()
+        if key not in self._basis_memo:
+            self._basis_memo[key] = (self.basis.values(t), self.basis.integrals(t))
+        return self._basis_memo[key]
 
     # -- layout of x ---------------------------------------------------------------------
     @property
@@ -156,7 +164,7 @@ class Problem:
         t = self.t_opt
         if self.case == "C1":
             (C,) = self.control_points(X)
-            B_t, A_t = _basis_at(self.basis, t)
+            B_t, A_t = self._basis_at(t)
             dq = np.einsum("nm,bmj->bnj", B_t, C)
             q = np.asarray(s.q0_arm) + np.einsum("nm,bmj->bnj", A_t, C)
             K = dmc_kinematics(model, q)
@@ -166,15 +174,15 @@ class Problem:
             blocks = self.control_points(X)
             q = self._rollout(blocks, t)
             K = dmc_kinematics(model, q)
-            u = np.einsum("nm,bmj->bnj", _basis_at(self.basis, t)[0], blocks[0])
+            u = np.einsum("nm,bmj->bnj", self._basis_at(t)[0], blocks[0])
             z = (
-                np.einsum("nm,bmj->bnj", _basis_at(self.basis, t)[0], blocks[1])
+                np.einsum("nm,bmj->bnj", self._basis_at(t)[0], blocks[1])
                 if self.case == "C4"
                 else None
             )
             inverse = "basic" if self.case == "C3" else "pinv"
             dq = arm_rates_from_wheels(K.Ht_bm, K.Ht_br, u, inverse, z, self.pivots)
-            u_out = np.einsum("nm,bmj->bnj", _basis_at(self.basis, self.t)[0], blocks[0])
+            u_out = np.einsum("nm,bmj->bnj", self._basis_at(self.t)[0], blocks[0])
             tau = model.wheel_spin_inertia * np.diff(u_out, axis=1) / s.dt
         v = np.einsum("bnij,bnj->bni", K.J_star, dq)
         speed = np.sqrt(np.sum(v * v, axis=-1) + EPS_SPEED**2)
@@ -200,7 +208,7 @@ class Problem:
         s, model = self.scenario, self.model
         (C,) = self.control_points(x[None, :])
         C = C[0]
-        B_t, A_t = _basis_at(self.basis, self.t)
+        B_t, A_t = self._basis_at(self.t)
         dq = B_t @ C
         q = np.asarray(s.q0_arm) + A_t @ C
         Q = q[None] + 1j * H_CS * np.eye(7)[:, None, :]  # (7, N, 7)
@@ -250,7 +258,7 @@ class Problem:
     def _rollout(self, blocks: list[Array], t: Array) -> Array:
         """Arm angles (B, len(t), 7) from eq. (3) by RK4 on grid t, for B copies of the profiles."""
         stage_t = _stage_times(t)
-        Bst = _basis_at(self.basis, stage_t)[0]
+        Bst = self._basis_at(stage_t)[0]
         U = np.ascontiguousarray(np.einsum("nm,bmj->bnj", Bst, blocks[0]))
         if self.case == "C4":
             Z = np.ascontiguousarray(np.einsum("nm,bmj->bnj", Bst, blocks[1]))
@@ -268,7 +276,7 @@ class Problem:
         """The state trajectory of x on the output samples (section 4.1's rollout)."""
         s, model = self.scenario, self.model
         blocks = [C[0] for C in self.control_points(np.asarray(x, dtype=float)[None, :])]
-        B_t, A_t = _basis_at(self.basis, self.t)
+        B_t, A_t = self._basis_at(self.t)
         q0_rw = np.asarray(s.q0_rw, dtype=float)
         if self.case == "C1":
             dq = B_t @ blocks[0]
@@ -308,18 +316,6 @@ def _stage_times(t: Array) -> Array:
     h = np.diff(t)
     mid = t[:-1] + h / 2
     return np.stack([t[:-1], mid, mid, t[1:]], axis=1).ravel()
-
-
-_BASIS_CACHE: dict = {}
-
-
-def _basis_at(basis: RateBasis, t: Array) -> tuple[Array, Array]:
-    key = (basis.t_f, basis.n_knots, t.tobytes())
-    if key not in _BASIS_CACHE:
-        if len(_BASIS_CACHE) > 64:
-            _BASIS_CACHE.clear()
-        _BASIS_CACHE[key] = (basis.values(t), basis.integrals(t))
-    return _BASIS_CACHE[key]
 
 
 def _profile_fn(basis: RateBasis, C: Array):
