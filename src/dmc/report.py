@@ -116,9 +116,10 @@ paths are 0.70 m. We plan with t_f = {PAPER_SCENARIO.t_f:g} s.</li>
 <li><b>Sr is far smaller here</b> (a few N m against 52-84): with t_f = {PAPER_SCENARIO.t_f:g} s our
 wheels need at most {max_tau:.3f} N m, well inside ±{PAPER_SCENARIO.tau_max:g} N m. With
 |τ_r,k| ≤ 0.2 N m per wheel, |τ_r| ≤ 0.35 N m per sample, so the paper's Sr = 52-84 needs at
-least 150-245 samples at the limit: its sum ran over finer samples than 1 s, or its manoeuvre
-pushed the wheels much harder than ours. The paper states neither its t_f nor its Δt.</li>
-<li><b>Sm</b> is reported in rad/s and deg/s: the paper's values (9-15) match deg/s summed over
+least 150-245 samples even with every wheel at its limit: the paper's sum ran over a
+manoeuvre longer than 150 s at 1 s samples, or over finer samples, and its wheels worked
+much closer to their limit than ours. The paper states neither its t_f nor its Δt.</li>
+<li><b>Sm</b> is reported in rad/s and deg/s: the paper's values (9-15) are consistent with deg/s summed over
 1 s samples for a manoeuvre of about 100 s. Our C1
 need not move more than the others, as the orderings above explain.</li>
 <li><b>C3's three joints</b> are chosen by QR with column pivoting of H̃_bm at t_0, as MATLAB's
