@@ -151,6 +151,8 @@ class Session:
                 hint="the same arm motion with idle wheels: the base turns",
             )
             self.ghost.on_update(lambda ev: self.scene.set_ghost_visible(self.ghost.value))
+            home = gui.add_button("Reset view")
+            home.on_click(lambda ev: self._set_camera_default())
         with gui.add_folder("Results"):
             self.results_md = gui.add_markdown("")
         with gui.add_folder("Charts"):
