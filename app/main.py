@@ -16,11 +16,9 @@ from typing import Any
 import viser
 
 from app.session import Session
+from app.tour import HOME_VIEW
 from app.worker import SolveWorker
 from dmc import PAPER_SCENARIO, ChaserModel
-
-#: camera position and look-at point [m] of the opening view
-HOME_VIEW = ((-1.2, -6.4, 3.6), (1.1, -1.3, 1.3))
 
 
 class PortInUseError(RuntimeError):

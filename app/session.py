@@ -17,36 +17,19 @@ import viser
 
 from app.debounce import Debouncer
 from app.figures import CHART_TITLES, FigureJson, placeholder
+from app.panels import INPUTS, Panels, compare_markdown, results_markdown
 from app.scene import ChaserScene
+from app.tour import HOME_VIEW, run_tour
 from app.worker import SolveWorker
-from dmc import LIMITS, PAPER_SCENARIO, InputError, Scenario, Trajectory
+from dmc import PAPER_SCENARIO, InputError, Scenario, Trajectory
 from dmc.export import initial_guess_from_sidecar, scenario_from_sidecar
-from dmc.planner.scenario import CASE_DESCRIPTIONS, CASES
+from dmc.planner.scenario import CASE_DESCRIPTIONS
 
 if TYPE_CHECKING:
     from app.main import Dashboard
 
 DEBOUNCE_S = 0.25
-SPEEDS = ("×1", "×2", "×5", "×10", "×20", "×50", "×100")
 FPS = 30.0
-
-# input name -> (label, scenario field, index or None, lo, hi, step, unit)
-INPUTS: dict[str, tuple[str, str, int | None, float, float, float, str]] = {
-    "tx": ("grasp x", "target", 0, -4.0, 4.0, 0.01, "m"),
-    "ty": ("grasp y", "target", 1, -4.0, 4.0, 0.01, "m"),
-    "tz": ("grasp z", "target", 2, -4.0, 4.0, 0.01, "m"),
-    "vx": ("v_final x", "v_final", 0, -0.02, 0.02, 0.0001, "m/s"),
-    "vy": ("v_final y", "v_final", 1, -0.02, 0.02, 0.0001, "m/s"),
-    "vz": ("v_final z", "v_final", 2, -0.02, 0.02, 0.0001, "m/s"),
-    "tau": ("torque limit", "tau_max", None, 0.001, 1.0, 0.001, "N m"),
-    "tf": ("final time t_f", "t_f", None, 20.0, 600.0, 1.0, "s"),
-}
-for _, field, _i, lo, hi, _s, _u in INPUTS.values():  # the GUI ranges lie inside the library's
-    assert LIMITS[field][0] <= lo and hi <= LIMITS[field][1]
-
-
-def _fmt(x: float, unit: str) -> str:
-    return f"{x:.4g} {unit}"
 
 
 class Session:
@@ -73,7 +56,7 @@ class Session:
         self._debounce = Debouncer(DEBOUNCE_S, self._submit)
         self._quiet = 0  # >0 while the session itself writes input values
         self._last_cursor = 0.0
-        self._figs: dict[str, FigureJson] = {}
+        self._figs: dict[str, FigureJson]
         self._tour: threading.Thread | None = None
         self._tour_note: Any = None
 
@@ -85,7 +68,9 @@ class Session:
             "/lights/sun", intensity=2.2, wxyz=(0.88, 0.28, -0.36, 0.12)
         )
         self.scene = ChaserScene(client, self.model)
-        self._build_gui()
+        self.ui = Panels(client.gui, self.scenario)
+        self._figs = {key: placeholder(title) for key, title in CHART_TITLES.items()}
+        self._wire()
         self.scene.set_target(np.array(self.scenario.target))
         self.scene.gizmo.on_update(self._on_gizmo)
         self._set_camera_default()
@@ -98,101 +83,30 @@ class Session:
         threading.Thread(target=self._playback_loop, daemon=True).start()
 
     # ================================================================ GUI
-    def _build_gui(self) -> None:
-        gui = self.client.gui
-        self.caption = gui.add_markdown("", visible=False)
-        with gui.add_folder("Scenario"):
-            self.case = gui.add_dropdown(
-                "Case",
-                CASES,
-                initial_value=self.scenario.case,
-                hint="; ".join(f"{k}: {v}" for k, v in CASE_DESCRIPTIONS.items()),
-            )
-            self.case_help = gui.add_markdown(
-                f"<small>{CASE_DESCRIPTIONS[self.scenario.case]}</small>"
-            )
-            self.inputs: dict[str, Any] = {}
-            for key, (label, field, idx, lo, hi, step, unit) in INPUTS.items():
-                val = getattr(self.scenario, field)
-                val = val[idx] if idx is not None else val
-                h = gui.add_slider(
-                    f"{label} [{unit}]",
-                    lo,
-                    hi,
-                    step,
-                    float(val),
-                    hint=f"allowed {lo:g} ... {hi:g} {unit}",
-                )
-                h.on_update(lambda ev, k=key: self._on_input(k))
-                self.inputs[key] = h
-            self.case.on_update(lambda ev: self._on_input("case"))
-            self.input_msg = gui.add_markdown("")
-            row = gui.add_button_group("Presets", ("Paper scenario", "Reset to last plan"))
-            row.on_click(lambda ev: self._on_preset(ev.target.value))
-        with gui.add_folder("Solver"):
-            self.status = gui.add_markdown("Starting the solver...")
-            self.progress = gui.add_progress_bar(0.0, animated=True, visible=False)
-            self.cancel_btn = gui.add_button("Cancel solve", color="red", disabled=True)
-            self.cancel_btn.on_click(lambda ev: self.cancel())
-        with gui.add_folder("Playback"):
-            self.playing = gui.add_checkbox("Playing", True)
-            self.time = gui.add_slider("Time [s]", 0.0, self.scenario.t_f, 0.1, 0.0)
-            self.time.on_update(self._on_scrub)
-            self.speed = gui.add_dropdown(
-                "Speed",
-                SPEEDS,
-                initial_value="×10",
-                hint="the manoeuvre takes minutes; ×10 plays 100 s in 10 s",
-            )
-            self.loop = gui.add_checkbox("Loop", True)
-            self.ghost = gui.add_checkbox(
-                "Ghost: no wheel compensation",
-                False,
-                hint="the same arm motion with idle wheels: the base turns",
-            )
-            self.ghost.on_update(lambda ev: self.scene.set_ghost_visible(self.ghost.value))
-            home = gui.add_button("Reset view")
-            home.on_click(lambda ev: self._set_camera_default())
-        with gui.add_folder("Results"):
-            self.results_md = gui.add_markdown("")
-        with gui.add_folder("Charts"):
-            tabs = gui.add_tab_group()
-            self.plots: dict[str, Any] = {}
-            for key, title in CHART_TITLES.items():
-                with tabs.add_tab(title):
-                    self._figs[key] = placeholder(title)
-                    self.plots[key] = gui.add_plotly(self._figs[key], aspect=1.15)  # type: ignore[arg-type]
-        with gui.add_folder("Compare C1 / C2 / C3", expand_by_default=False):
-            self.compare_btn = gui.add_button("Solve all three cases")
-            self.compare_btn.on_click(lambda ev: self.compare())
-            self.compare_md = gui.add_markdown("")
-        with gui.add_folder("Export", expand_by_default=False):
-            b1 = gui.add_button("Download trajectory CSV")
-            b1.on_click(lambda ev: self._download("csv"))
-            b2 = gui.add_button("Download JSON sidecar")
-            b2.on_click(lambda ev: self._download("sidecar"))
-            b3 = gui.add_button("Download scenario JSON")
-            b3.on_click(lambda ev: self._download("scenario"))
-            up = gui.add_upload_button("Load scenario JSON", mime_type="application/json")
-            up.on_upload(lambda ev: self._on_upload(ev.target.value))
-        with gui.add_folder("Presentation", expand_by_default=False):
-            self.present = gui.add_checkbox(
-                "Presentation mode", False, hint="larger text, clean scene"
-            )
-            self.present.on_update(lambda ev: self.set_presentation(self.present.value))
-            tour = gui.add_button("Guided tour: C1, then C2, then C3")
-            tour.on_click(lambda ev: self.start_tour())
-            self.style = gui.add_html("")
+    def _wire(self) -> None:
+        ui = self.ui
+        for key, h in ui.inputs.items():
+            h.on_update(lambda ev, k=key: self._on_input(k))
+        ui.case.on_update(lambda ev: self._on_input("case"))
+        ui.presets.on_click(lambda ev: self._on_preset(ev.target.value))
+        ui.cancel_btn.on_click(lambda ev: self.cancel())
+        ui.time.on_update(self._on_scrub)
+        ui.ghost.on_update(lambda ev: self.scene.set_ghost_visible(ui.ghost.value))
+        ui.home.on_click(lambda ev: self._set_camera_default())
+        ui.compare_btn.on_click(lambda ev: self.compare())
+        for what, button in ui.downloads.items():
+            button.on_click(lambda ev, w=what: self._download(w))
+        ui.upload.on_upload(lambda ev: self._on_upload(ev.target.value))
+        ui.present.on_update(lambda ev: self.set_presentation(ui.present.value))
+        ui.tour.on_click(lambda ev: self.start_tour())
 
     def _set_camera_default(self) -> None:
-        from app.main import HOME_VIEW
-
         cam = self.client.camera
         cam.position, cam.look_at = HOME_VIEW
 
     # ================================================================ inputs
     def _scenario_from_inputs(self) -> Scenario:
-        vals = {k: float(h.value) for k, h in self.inputs.items()}
+        vals = {k: float(h.value) for k, h in self.ui.inputs.items()}
         for key, (label, _f, _i, lo, hi, _s, unit) in INPUTS.items():
             v = vals[key]
             if not math.isfinite(v) or v < lo - 1e-12 or v > hi + 1e-12:
@@ -200,7 +114,7 @@ class Session:
                     label, f"{v} {unit} is outside the allowed range [{lo:g}, {hi:g}] {unit}"
                 )
         return self.scenario.with_(
-            case=str(self.case.value),
+            case=str(self.ui.case.value),
             target=(vals["tx"], vals["ty"], vals["tz"]),
             v_final=(vals["vx"], vals["vy"], vals["vz"]),
             tau_max=vals["tau"],
@@ -211,8 +125,10 @@ class Session:
         if self._quiet:
             return
         self.last_input_at = time.perf_counter()
-        self.case_help.content = f"<small>{CASE_DESCRIPTIONS.get(str(self.case.value), '')}</small>"
-        target = np.array([float(self.inputs[k].value) for k in ("tx", "ty", "tz")])
+        self.ui.case_help.content = (
+            f"<small>{CASE_DESCRIPTIONS.get(str(self.ui.case.value), '')}</small>"
+        )
+        target = np.array([float(self.ui.inputs[k].value) for k in ("tx", "ty", "tz")])
         lo, hi = INPUTS["tx"][3], INPUTS["tx"][4]
         if key in ("tx", "ty", "tz") and np.all((target >= lo) & (target <= hi)):
             self.scene.set_target(target)
@@ -225,7 +141,7 @@ class Session:
             return
         lo, hi = INPUTS["tx"][3], INPUTS["tx"][4]
         if np.any(pos < lo) or np.any(pos > hi):
-            self.input_msg.content = (
+            self.ui.input_msg.content = (
                 f"**Grasp point out of range:** each axis must lie in "
                 f"[{lo:g}, {hi:g}] m; the gizmo was put back."
             )
@@ -242,9 +158,9 @@ class Session:
             for key, (_l, field, idx, lo, hi, _s, _u) in INPUTS.items():
                 v = getattr(s, field)
                 v = float(v[idx] if idx is not None else v)
-                self.inputs[key].value = min(max(v, lo), hi)
-            self.case.value = s.case
-            self.case_help.content = f"<small>{CASE_DESCRIPTIONS[s.case]}</small>"
+                self.ui.inputs[key].value = min(max(v, lo), hi)
+            self.ui.case.value = s.case
+            self.ui.case_help.content = f"<small>{CASE_DESCRIPTIONS[s.case]}</small>"
         finally:
             self._quiet -= 1
         self.scene.set_target(np.array(s.target))
@@ -260,7 +176,7 @@ class Session:
 
     def _on_preset(self, which: str) -> None:
         if which == "Paper scenario":
-            self.apply_scenario(PAPER_SCENARIO.with_(case=str(self.case.value)))
+            self.apply_scenario(PAPER_SCENARIO.with_(case=str(self.ui.case.value)))
         elif self.result is not None:
             self.apply_scenario(Scenario.from_dict(self.result["scenario"]))
 
@@ -300,9 +216,9 @@ class Session:
         try:
             s = scenario if scenario is not None else self._scenario_from_inputs()
         except InputError as exc:
-            self.input_msg.content = f"**Not solved:** {exc}"
+            self.ui.input_msg.content = f"**Not solved:** {exc}"
             return
-        self.input_msg.content = ""
+        self.ui.input_msg.content = ""
         warm = start if isinstance(start, list) else None
         if (
             start is None
@@ -317,27 +233,27 @@ class Session:
         self.events.append(
             (time.perf_counter(), "submit", dict(s.to_dict(), warm=warm is not None))
         )
-        self.status.content = f"**Solving {s.case}...**"
-        self.progress.visible = True
-        self.progress.value = 5.0
-        self.cancel_btn.disabled = False
+        self.ui.status.content = f"**Solving {s.case}...**"
+        self.ui.progress.visible = True
+        self.ui.progress.value = 5.0
+        self.ui.cancel_btn.disabled = False
 
     def cancel(self) -> None:
         self.worker.cancel()
-        self.status.content = "Cancelled. " + self._kept_text()
-        self.progress.visible = False
-        self.cancel_btn.disabled = True
+        self.ui.status.content = "Cancelled. " + self._kept_text()
+        self.ui.progress.visible = False
+        self.ui.cancel_btn.disabled = True
 
     def compare(self) -> None:
         try:
             s = self._scenario_from_inputs()
         except InputError as exc:
-            self.input_msg.content = f"**Not solved:** {exc}"
+            self.ui.input_msg.content = f"**Not solved:** {exc}"
             return
-        self.compare_md.content = "Solving C1, C2 and C3..."
+        self.ui.compare_md.content = "Solving C1, C2 and C3..."
         with self._lock:
             self.solving_id = self.worker.submit("compare", s.to_dict())
-        self.cancel_btn.disabled = False
+        self.ui.cancel_btn.disabled = False
 
     def _kept_text(self) -> str:
         return "The last good plan stays on screen." if self.result is not None else ""
@@ -360,9 +276,9 @@ class Session:
                 f" {self._kept_text()} Change an input to solve again.",
                 "yellow",
             )
-            self.status.content = f"**Solver restarted** ({msg['reason']}). {self._kept_text()}"
-            self.progress.visible = False
-            self.cancel_btn.disabled = True
+            self.ui.status.content = f"**Solver restarted** ({msg['reason']}). {self._kept_text()}"
+            self.ui.progress.visible = False
+            self.ui.cancel_btn.disabled = True
             return
         if msg.get("id") != self.solving_id:
             return  # stale
@@ -370,14 +286,14 @@ class Session:
             self._set_figures(msg["figures"])
             return
         if kind == "progress":
-            self.status.content = (
+            self.ui.status.content = (
                 f"**Solving {self.scenario.case}**: iteration {msg['iteration']}, "
                 f"constraint violation {msg['violation']:.2e}, {msg['elapsed_s']:.2f} s"
             )
-            self.progress.value = min(95.0, 5.0 + 4.0 * msg["iteration"])
+            self.ui.progress.value = min(95.0, 5.0 + 4.0 * msg["iteration"])
             return
-        self.progress.visible = False
-        self.cancel_btn.disabled = True
+        self.ui.progress.visible = False
+        self.ui.cancel_btn.disabled = True
         if kind == "done":
             self._show_plan(msg, from_input=True)
         elif kind == "compared":
@@ -390,13 +306,13 @@ class Session:
                 "invalid": "Input refused",
                 "error": "Solver error",
             }[kind]
-            self.status.content = f"**{label}:** {reason}\n\n{self._kept_text()}"
+            self.ui.status.content = f"**{label}:** {reason}\n\n{self._kept_text()}"
             self._render_results()
             self._notify(label, reason, "red")
             with self.plan_ready:
                 self.plan_ready.notify_all()
         elif kind == "cancelled" and not msg.get("stale"):
-            self.status.content = "Cancelled. " + self._kept_text()
+            self.ui.status.content = "Cancelled. " + self._kept_text()
 
     def _show_plan(self, msg: dict[str, Any], from_input: bool) -> None:
         traj = Trajectory.from_table(np.asarray(msg["table"]))
@@ -407,8 +323,8 @@ class Session:
             self.t = 0.0
         self._quiet += 1
         try:
-            self.time.max = s.t_f
-            self.time.value = 0.0
+            self.ui.time.max = s.t_f
+            self.ui.time.value = 0.0
         finally:
             self._quiet -= 1
         self.scene.set_plan(traj, ghost, np.asarray(s.v_final))
@@ -416,7 +332,7 @@ class Session:
             self.latencies.append(time.perf_counter() - self.last_input_at)
         self._set_figures(msg.get("figures", {}))
         rep = msg["report"]
-        self.status.content = (
+        self.ui.status.content = (
             f"**Solved {s.case}** in {rep['solve_s']:.2f} s, {rep['iterations']} iterations."
         )
         self._render_results()
@@ -426,51 +342,20 @@ class Session:
 
     def _set_figures(self, figures: dict[str, Any]) -> None:
         for key, fig in figures.items():
-            if key in self.plots:
+            if key in self.ui.plots:
                 self._figs[key] = FigureJson.compact(fig)
-                self.plots[key].figure = self._figs[key].with_cursor(self.t)  # type: ignore[assignment]
+                self.ui.plots[key].figure = self._figs[key].with_cursor(self.t)  # type: ignore[assignment]
         if figures:
             self.events.append((time.perf_counter(), "charts", None))
 
     def _render_results(self) -> None:
-        if self.result is None:
-            self.results_md.content = "No plan yet."
-            return
-        m, s = self.result["metrics"], Scenario.from_dict(self.result["scenario"])
-        warn = ""
-        if self.stale_reason:
-            warn = f"**⚠ Last good plan** (the latest request failed: {self.stale_reason})\n\n"
-        piv = self.result.get("pivots")
-        moving = ", ".join(str(j) for j in m["moving_joints"])
-        self.results_md.content = warn + "\n".join(
-            [
-                f"| {s.case} | value |",
-                "|---|---|",
-                f"| path length Υ | {m['path_length_m']:.4f} m |",
-                f"| Sm | {m['Sm']:.3f} rad/s ({m['Sm_deg']:.2f} deg/s) |",
-                f"| Sr | {m['Sr']:.3f} N m |",
-                f"| max \\|τ_r\\| | {m['max_abs_tau_Nm']:.4f} of {s.tau_max:g} N m |",
-                f"| final position error | {m['final_position_error_m'] * 1e3:.2e} mm |",
-                f"| final velocity error | {m['final_velocity_error_mps']:.1e} m/s |",
-                f"| max base rotation | {m['max_base_attitude_deviation_rad']:.1e} rad |",
-                f"| moving joints | {moving}{' (QR pivots)' if piv else ''} |",
-                f"| Δt of the sums | {m['sample_dt_s']:g} s |",
-            ]
-        )
+        self.ui.results_md.content = results_markdown(self.result, self.stale_reason)
 
     def _show_compare(self, rows: dict[str, Any]) -> None:
         self.compare_rows = rows
-        lines = ["| case | Sm [deg/s] | Sr [N m] | Υ [m] | solve [s] |", "|---|---|---|---|---|"]
-        for c, r in rows.items():
-            m, rep = r["metrics"], r["report"]
-            lines.append(
-                f"| {c} | {m['Sm_deg']:.2f} | {m['Sr']:.3f} | "
-                f"{m['path_length_m']:.4f} | {rep['solve_s']:.2f} |"
-            )
-        lines.append("\nPaths in the scene: C1 blue, C2 red, C3 green.")
-        self.compare_md.content = "\n".join(lines)
+        self.ui.compare_md.content = compare_markdown(rows)
         self.scene.set_compare_paths({c: np.asarray(r["ee"]) for c, r in rows.items()})
-        self.status.content = "**Compared C1, C2, C3.**"
+        self.ui.status.content = "**Compared C1, C2, C3.**"
 
     def wait_for_plan(self, count: int, timeout: float = 30.0) -> bool:
         """Block until ``plans_shown >= count`` (tests and the tour)."""
@@ -507,7 +392,7 @@ class Session:
     def _on_scrub(self, event: Any) -> None:
         if self._quiet:
             return
-        self.t = float(self.time.value)
+        self.t = float(self.ui.time.value)
         self.scene.show_frame(self.t)
         self._update_cursors(force=True)
 
@@ -516,7 +401,7 @@ class Session:
         if not force and now - self._last_cursor < 0.5:
             return
         self._last_cursor = now
-        for key, h in self.plots.items():
+        for key, h in self.ui.plots.items():
             if self._figs[key].fig.get("data"):
                 h.figure = self._figs[key].with_cursor(self.t)  # type: ignore[assignment]
 
@@ -527,18 +412,18 @@ class Session:
             now = time.monotonic()
             dt, last = now - last, now
             traj = self.traj
-            if traj is None or not self.playing.value:
+            if traj is None or not self.ui.playing.value:
                 continue
-            speed = float(str(self.speed.value).lstrip("×"))
+            speed = float(str(self.ui.speed.value).lstrip("×"))
             t = self.t + dt * speed
             if t > traj.t[-1]:
-                t = 0.0 if self.loop.value else float(traj.t[-1])
+                t = 0.0 if self.ui.loop.value else float(traj.t[-1])
             self.t = t
             try:
                 self.scene.show_frame(t)
                 self._quiet += 1
                 try:
-                    self.time.value = round(t, 1)
+                    self.ui.time.value = round(t, 1)
                 finally:
                     self._quiet -= 1
                 self._update_cursors()
@@ -549,7 +434,7 @@ class Session:
     # ================================================================ presentation
     def set_presentation(self, on: bool) -> None:
         self.scene.set_clean(on)
-        self.style.content = (
+        self.ui.style.content = (
             "<style>body, .mantine-Text-root, .mantine-InputWrapper-label, "
             "button, input { font-size: 1.2rem !important; }</style>"
             if on
@@ -561,7 +446,7 @@ class Session:
             show_share_button=False,
             brand_color=(255, 140, 40),
         )
-        self.caption.visible = on
+        self.ui.caption.visible = on
 
     def start_tour(self) -> None:
         if self._tour is not None and self._tour.is_alive():
@@ -569,71 +454,17 @@ class Session:
         self._tour = threading.Thread(target=self._run_tour, daemon=True)
         self._tour.start()
 
-    TOUR = (
-        (
-            "C1",
-            "**C1 — arm rates as variables.** The solver shapes all seven joint-rate "
-            "profiles; the wheels follow eq. (4) and the base never turns.",
-        ),
-        (
-            "C2",
-            "**C2 — wheel rates, pseudoinverse.** The wheels are the input; the arm takes "
-            "their momentum with the least joint motion (eq. 3).",
-        ),
-        (
-            "C3",
-            "**C3 — wheel rates, QR basic solution.** Only three joints move; the rest of "
-            "the arm rides along as one rigid link.",
-        ),
-    )
-
     def _run_tour(self) -> None:
-        self.present.value = True
-        self.playing.value = True
-        self.speed.value = "×20"
-        self.loop.value = False
-        for i, (case, text) in enumerate(self.TOUR):
-            if self.closed:
-                return
-            self.caption.content = f"### Step {i + 1} of 3\n{text}"
-            self._tour_caption(f"Step {i + 1} of 3", text)
-            n = self.plans_shown
-            self.apply_scenario(PAPER_SCENARIO.with_(case=case))
-            if not self.wait_for_plan(n + 1, timeout=60):
-                self.caption.content = "Tour stopped: no plan arrived."
-                return
-            self._fly_camera(i)
-            traj = self.traj
-            end = time.monotonic() + (traj.t[-1] / 20.0 if traj is not None else 5.0) + 1.0
-            while time.monotonic() < end and not self.closed:
-                time.sleep(0.1)
-        done = "The base attitude stayed fixed in all three cases: Distributed Momentum Control."
-        self.caption.content = f"### Tour done\n{done}"
-        self._tour_caption("Tour done", done)
+        run_tour(self)
 
-    def _tour_caption(self, title: str, text: str) -> None:
-        """The step's caption over the scene (a notification that stays until the next)."""
+    def show_caption(self, title: str, text: str) -> None:
+        """A tour caption: in the panel and over the scene (until the next one)."""
+        self.ui.caption.content = f"### {title}\n{text}"
         if self._tour_note is not None:
             self._tour_note.remove()
         self._tour_note = self.client.add_notification(
             title, text.replace("**", ""), with_close_button=False, color="orange"
         )
-
-    def _fly_camera(self, step: int) -> None:
-        views = [
-            ((-1.2, -6.4, 3.6), (1.1, -1.3, 1.3)),
-            ((-6.0, -3.0, 4.0), (1.2, -1.2, 1.5)),
-            ((2.0, -7.5, 7.0), (1.4, -1.5, 1.6)),
-        ]
-        (p1, l1) = views[step % len(views)]
-        cam = self.client.camera
-        p0, l0 = np.asarray(cam.position), np.asarray(cam.look_at)
-        for k in range(1, 31):
-            a = 0.5 - 0.5 * math.cos(math.pi * k / 30)
-            with self.client.atomic():
-                cam.position = tuple(p0 + a * (np.asarray(p1) - p0))
-                cam.look_at = tuple(l0 + a * (np.asarray(l1) - l0))
-            time.sleep(1 / 30)
 
     # ================================================================ misc
     def _notify(self, title: str, body: str, color: str) -> None:

@@ -125,3 +125,24 @@ def test_figure_cursor_does_not_touch_the_data():
     assert fig["layout"]["shapes"] == [{"name": "band"}]
     again = json.loads(FigureJson(out).with_cursor(7.0).to_json())
     assert [s["name"] for s in again["layout"]["shapes"]] == ["band", "cursor"]
+
+
+def test_results_and_compare_markdown():
+    from app.panels import compare_markdown, results_markdown
+
+    assert results_markdown(None, None) == "No plan yet."
+    metrics = {
+        "path_length_m": 0.6753, "Sm": 0.335, "Sm_deg": 19.2, "Sr": 2.96,
+        "max_abs_tau_Nm": 0.0528, "final_position_error_m": 2e-8,
+        "final_velocity_error_mps": 7e-11, "max_base_attitude_deviation_rad": 3e-15,
+        "moving_joints": [1, 2, 4], "sample_dt_s": 1.0,
+    }  # fmt: skip
+    result = {"metrics": metrics, "scenario": PAPER_SCENARIO.with_(case="C3").to_dict(),
+              "pivots": [0, 1, 3]}  # fmt: skip
+    md = results_markdown(result, None)
+    assert "| C3 | value |" in md and "0.6753 m" in md and "1, 2, 4 (QR pivots)" in md
+    assert "of 0.2 N m" in md and "Last good plan" not in md
+    assert results_markdown(result, "target out of reach").startswith("**⚠ Last good plan**")
+    rows = {c: {"metrics": metrics, "report": {"solve_s": 0.1}} for c in ("C1", "C2", "C3")}
+    table = compare_markdown(rows)
+    assert table.count("| 19.20 |") == 3 and "C1 blue" in table

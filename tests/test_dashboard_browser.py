@@ -216,7 +216,7 @@ def test_presentation_mode_and_tour(browser, dash):
     page.get_by_role("button", name="Guided tour: C1, then C2, then C3").click()
     page.get_by_text("Step 1 of 3").first.wait_for(timeout=30_000)
     _wait(lambda: session.result["scenario"]["case"] == "C1", what="the tour's C1 plan")
-    assert session.present.value and not session.scene.gizmo.visible
+    assert session.ui.present.value and not session.scene.gizmo.visible
     time.sleep(2)
     _shot(page, "06_presentation")
     page.close()
@@ -247,5 +247,5 @@ def test_gizmo_drag_end_replans_at_the_new_grasp_point(browser, dash):
     session._on_gizmo(SimpleNamespace(target=target, phase="end"))
     assert session.wait_for_plan(n + 1, timeout=60)
     assert session.result["scenario"]["target"] == [1.75, -1.85, 1.72]
-    assert float(session.inputs["tx"].value) == 1.75  # the sliders follow the gizmo
+    assert float(session.ui.inputs["tx"].value) == 1.75  # the sliders follow the gizmo
     page.close()

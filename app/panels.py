@@ -1,0 +1,143 @@
+"""The side panel of one tab: every widget, and the markdown the results are shown in.
+
+Widgets only; :class:`app.session.Session` wires their callbacks. The markdown renderers are
+pure functions of the worker's result messages (testable without a server).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import viser
+
+from app.figures import CHART_TITLES, placeholder
+from dmc import LIMITS, Scenario
+from dmc.planner.scenario import CASE_DESCRIPTIONS, CASES
+
+SPEEDS = ("×1", "×2", "×5", "×10", "×20", "×50", "×100")
+
+# input name -> (label, scenario field, index or None, lo, hi, step, unit)
+INPUTS: dict[str, tuple[str, str, int | None, float, float, float, str]] = {
+    "tx": ("grasp x", "target", 0, -4.0, 4.0, 0.01, "m"),
+    "ty": ("grasp y", "target", 1, -4.0, 4.0, 0.01, "m"),
+    "tz": ("grasp z", "target", 2, -4.0, 4.0, 0.01, "m"),
+    "vx": ("v_final x", "v_final", 0, -0.02, 0.02, 0.0001, "m/s"),
+    "vy": ("v_final y", "v_final", 1, -0.02, 0.02, 0.0001, "m/s"),
+    "vz": ("v_final z", "v_final", 2, -0.02, 0.02, 0.0001, "m/s"),
+    "tau": ("torque limit", "tau_max", None, 0.001, 1.0, 0.001, "N m"),
+    "tf": ("final time t_f", "t_f", None, 20.0, 600.0, 1.0, "s"),
+}
+for _, _field, _i, _lo, _hi, _s, _u in INPUTS.values():  # GUI ranges lie inside the library's
+    assert LIMITS[_field][0] <= _lo and _hi <= LIMITS[_field][1]
+
+
+class Panels:
+    """The widgets of one tab (all handles are public attributes)."""
+
+    def __init__(self, gui: viser.GuiApi, scenario: Scenario) -> None:
+        self.inputs: dict[str, Any] = {}
+        self.plots: dict[str, Any] = {}
+        self.caption = gui.add_markdown("", visible=False)
+        with gui.add_folder("Scenario"):
+            self.case = gui.add_dropdown(
+                "Case",
+                CASES,
+                initial_value=scenario.case,
+                hint="; ".join(f"{k}: {v}" for k, v in CASE_DESCRIPTIONS.items()),
+            )
+            self.case_help = gui.add_markdown(f"<small>{CASE_DESCRIPTIONS[scenario.case]}</small>")
+            for key, (label, field, idx, lo, hi, step, unit) in INPUTS.items():
+                val = getattr(scenario, field)
+                val = val[idx] if idx is not None else val
+                self.inputs[key] = gui.add_slider(
+                    f"{label} [{unit}]",
+                    lo,
+                    hi,
+                    step,
+                    float(val),
+                    hint=f"allowed {lo:g} ... {hi:g} {unit}",
+                )
+            self.input_msg = gui.add_markdown("")
+            self.presets = gui.add_button_group("Presets", ("Paper scenario", "Reset to last plan"))
+        with gui.add_folder("Solver"):
+            self.status = gui.add_markdown("Starting the solver...")
+            self.progress = gui.add_progress_bar(0.0, animated=True, visible=False)
+            self.cancel_btn = gui.add_button("Cancel solve", color="red", disabled=True)
+        with gui.add_folder("Playback"):
+            self.playing = gui.add_checkbox("Playing", True)
+            self.time = gui.add_slider("Time [s]", 0.0, scenario.t_f, 0.1, 0.0)
+            self.speed = gui.add_dropdown(
+                "Speed",
+                SPEEDS,
+                initial_value="×10",
+                hint="the manoeuvre takes minutes; ×10 plays 100 s in 10 s",
+            )
+            self.loop = gui.add_checkbox("Loop", True)
+            self.ghost = gui.add_checkbox(
+                "Ghost: no wheel compensation",
+                False,
+                hint="the same arm motion with idle wheels: the base turns",
+            )
+            self.home = gui.add_button("Reset view")
+        with gui.add_folder("Results"):
+            self.results_md = gui.add_markdown("")
+        with gui.add_folder("Charts"):
+            tabs = gui.add_tab_group()
+            for key, title in CHART_TITLES.items():
+                with tabs.add_tab(title):
+                    self.plots[key] = gui.add_plotly(placeholder(title), aspect=1.15)  # type: ignore[arg-type]
+        with gui.add_folder("Compare C1 / C2 / C3", expand_by_default=False):
+            self.compare_btn = gui.add_button("Solve all three cases")
+            self.compare_md = gui.add_markdown("")
+        with gui.add_folder("Export", expand_by_default=False):
+            self.downloads = {
+                "csv": gui.add_button("Download trajectory CSV"),
+                "sidecar": gui.add_button("Download JSON sidecar"),
+                "scenario": gui.add_button("Download scenario JSON"),
+            }
+            self.upload = gui.add_upload_button("Load scenario JSON", mime_type="application/json")
+        with gui.add_folder("Presentation", expand_by_default=False):
+            self.present = gui.add_checkbox(
+                "Presentation mode", False, hint="larger text, clean scene"
+            )
+            self.tour = gui.add_button("Guided tour: C1, then C2, then C3")
+            self.style = gui.add_html("")
+
+
+def results_markdown(result: dict[str, Any] | None, stale_reason: str | None) -> str:
+    """The Results table of a plan (the worker's ``done`` message)."""
+    if result is None:
+        return "No plan yet."
+    m, s = result["metrics"], Scenario.from_dict(result["scenario"])
+    warn = ""
+    if stale_reason:
+        warn = f"**⚠ Last good plan** (the latest request failed: {stale_reason})\n\n"
+    piv = result.get("pivots")
+    moving = ", ".join(str(j) for j in m["moving_joints"])
+    rows = [
+        f"| {s.case} | value |",
+        "|---|---|",
+        f"| path length Υ | {m['path_length_m']:.4f} m |",
+        f"| Sm | {m['Sm']:.3f} rad/s ({m['Sm_deg']:.2f} deg/s) |",
+        f"| Sr | {m['Sr']:.3f} N m |",
+        f"| max \\|τ_r\\| | {m['max_abs_tau_Nm']:.4f} of {s.tau_max:g} N m |",
+        f"| final position error | {m['final_position_error_m'] * 1e3:.2e} mm |",
+        f"| final velocity error | {m['final_velocity_error_mps']:.1e} m/s |",
+        f"| max base rotation | {m['max_base_attitude_deviation_rad']:.1e} rad |",
+        f"| moving joints | {moving}{' (QR pivots)' if piv else ''} |",
+        f"| Δt of the sums | {m['sample_dt_s']:g} s |",
+    ]
+    return warn + "\n".join(rows)
+
+
+def compare_markdown(rows: dict[str, Any]) -> str:
+    """Table 2 for the current scenario (the worker's ``compared`` message)."""
+    lines = ["| case | Sm [deg/s] | Sr [N m] | Υ [m] | solve [s] |", "|---|---|---|---|---|"]
+    for c, r in rows.items():
+        m, rep = r["metrics"], r["report"]
+        lines.append(
+            f"| {c} | {m['Sm_deg']:.2f} | {m['Sr']:.3f} | "
+            f"{m['path_length_m']:.4f} | {rep['solve_s']:.2f} |"
+        )
+    lines.append("\nPaths in the scene: C1 blue, C2 red, C3 green.")
+    return "\n".join(lines)
