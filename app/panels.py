@@ -78,7 +78,7 @@ class Panels:
                 False,
                 hint="the same arm motion with idle wheels: the base turns",
             )
-            self.home = gui.add_button("Reset view")
+            self.home = gui.add_button("Reset view", color="gray")
         with gui.add_folder("Results"):
             self.results_md = gui.add_markdown("")
         with gui.add_folder("Charts"):
