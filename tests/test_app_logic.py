@@ -146,3 +146,28 @@ def test_results_and_compare_markdown():
     rows = {c: {"metrics": metrics, "report": {"solve_s": 0.1}} for c in ("C1", "C2", "C3")}
     table = compare_markdown(rows)
     assert table.count("| 19.20 |") == 3 and "C1 blue" in table
+
+
+def test_dashboard_refuses_a_taken_port():
+    import socket
+    import subprocess
+    import sys
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        r = subprocess.run(
+            [sys.executable, "-m", "app.main", "--port", str(port)],
+            capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+    assert r.returncode == 2
+    assert f"port {port} on 127.0.0.1 is already in use" in r.stderr
+
+
+def test_dashboard_listens_on_loopback_by_default():
+    import inspect
+
+    from app.main import Dashboard
+
+    assert inspect.signature(Dashboard).parameters["host"].default == "127.0.0.1"
