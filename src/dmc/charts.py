@@ -6,7 +6,7 @@ The dashboard shows one plan, the report overlays C1, C2 and C3; both call these
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 
 import numpy as np
 import plotly.graph_objects as go
@@ -43,17 +43,20 @@ def _layout(fig: go.Figure, title: str, height: int) -> go.Figure:
 def _per_axis(
     plans: Plans,
     title: str,
-    field: str,
+    values: Callable[[Trajectory], np.ndarray],
     unit: str,
     targets=None,
     band=None,
     names=_AXES,
     height=520,
 ) -> go.Figure:
+    """One subplot per column of ``values(trajectory)`` (N, len(names)), plans overlaid."""
     n = len(names)
-    fig = make_subplots(rows=n, cols=1, shared_xaxes=True, vertical_spacing=0.04)
+    fig = make_subplots(
+        rows=n, cols=1, shared_xaxes=True, vertical_spacing=0.04 if n <= 3 else 0.015
+    )
     for i, (label, tr) in enumerate(plans.items()):
-        data = getattr(tr, field)
+        data = values(tr)
         for k in range(n):
             fig.add_trace(
                 go.Scatter(
@@ -96,14 +99,22 @@ def _per_axis(
 def end_effector_position(plans: Plans, scenario: Scenario) -> go.Figure:
     """Figs. 3-5: r_h(t) per axis, with the target marked at t_f."""
     return _per_axis(
-        plans, "End-effector position r_h (figs. 3-5)", "ee_pos", "m", targets=scenario.target
+        plans,
+        "End-effector position r_h (figs. 3-5)",
+        lambda tr: tr.ee_pos,
+        "m",
+        targets=scenario.target,
     )
 
 
 def end_effector_velocity(plans: Plans, scenario: Scenario) -> go.Figure:
     """Figs. 6-8: v_h(t) per axis, with the required final velocity marked."""
     return _per_axis(
-        plans, "End-effector velocity v_h (figs. 6-8)", "ee_vel", "m/s", targets=scenario.v_final
+        plans,
+        "End-effector velocity v_h (figs. 6-8)",
+        lambda tr: tr.ee_vel,
+        "m/s",
+        targets=scenario.v_final,
     )
 
 
@@ -112,7 +123,7 @@ def wheel_torques(plans: Plans, scenario: Scenario) -> go.Figure:
     return _per_axis(
         plans,
         "Reaction-wheel torques τ_r (figs. 9-11)",
-        "tau_rw",
+        lambda tr: tr.tau_rw,
         "N m",
         band=scenario.tau_max,
         names=("wheel x", "wheel y", "wheel z"),
@@ -121,24 +132,14 @@ def wheel_torques(plans: Plans, scenario: Scenario) -> go.Figure:
 
 def joint_rates(plans: Plans) -> go.Figure:
     """Figs. 12-18: φ̇_m1 ... φ̇_m7 [deg/s]."""
-    fig = make_subplots(rows=7, cols=1, shared_xaxes=True, vertical_spacing=0.015)
-    for i, (label, tr) in enumerate(plans.items()):
-        for k in range(7):
-            fig.add_trace(
-                go.Scatter(
-                    x=tr.t,
-                    y=np.degrees(tr.dq_arm[:, k]),
-                    name=label,
-                    legendgroup=label,
-                    showlegend=k == 0,
-                    line={"color": _color(label, i), "width": 2},
-                ),
-                row=k + 1,
-                col=1,
-            )
-            fig.update_yaxes(title_text=f"φ̇{k + 1}", row=k + 1, col=1)
-    fig.update_xaxes(title_text="t [s]", row=7, col=1)
-    return _layout(fig, "Arm joint rates φ̇_m [deg/s] (figs. 12-18)", 900)
+    return _per_axis(
+        plans,
+        "Arm joint rates φ̇_m (figs. 12-18)",
+        lambda tr: np.degrees(tr.dq_arm),
+        "deg/s",
+        names=tuple(f"φ̇{k}" for k in range(1, 8)),
+        height=900,
+    )
 
 
 def base_attitude(model: ChaserModel, plans: Plans) -> go.Figure:
