@@ -9,7 +9,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import math
 import os
 import tempfile
 from dataclasses import dataclass, fields
@@ -228,8 +227,3 @@ def read_trajectory(path: str | Path) -> tuple[Trajectory, dict[str, Any]]:
         except json.JSONDecodeError as exc:
             raise TrajectoryFileError(f"{sp}: malformed JSON: {exc}") from None
     return traj, side
-
-
-def finite_or_none(x: float) -> float | None:
-    """JSON has no NaN: map non-finite floats to None."""
-    return x if math.isfinite(x) else None

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dmc import _kernels
-from dmc.dmc_maps import arm_rates_from_wheels, qr_pivots, wheel_rates_from_arm, wheel_torques
+from dmc.dmc_maps import arm_rates_from_wheels, qr_pivots, wheel_rates_from_arm
 from dmc.model import ChaserModel
 from dmc.momentum import dmc_kinematics, kernel_constants
 from dmc.planner.guess import check_reachable, smooth_step
@@ -300,10 +300,6 @@ class Problem:
         """The rate profiles of x as functions of time [s] -> (width,) [rad/s]."""
         blocks = [C[0] for C in self.control_points(np.asarray(x, dtype=float)[None, :])]
         return [_profile_fn(self.basis, C) for C in blocks]
-
-    def wheel_torques(self, traj: Trajectory) -> Array:
-        """Eq. (10) on a trajectory's samples, (N, 3) [N m]."""
-        return wheel_torques(self.model.wheel_spin_inertia, traj.dq_rw, traj.dt)
 
 
 def _cumtrapz(f: Array, t: Array) -> Array:
