@@ -6,12 +6,13 @@ pure functions of the worker's result messages (testable without a server).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import viser
 
 from app.figures import CHART_TITLES, placeholder
-from dmc import LIMITS, Scenario
+from dmc import LIMITS, InputError, Scenario
 from dmc.planner.scenario import CASE_DESCRIPTIONS, CASES
 
 SPEEDS = ("×1", "×2", "×5", "×10", "×20", "×50", "×100")
@@ -31,6 +32,25 @@ for _, _field, _i, _lo, _hi, _s, _u in INPUTS.values():  # GUI ranges lie inside
     assert LIMITS[_field][0] <= _lo and _hi <= LIMITS[_field][1]
 
 
+def input_values(s: Scenario) -> dict[str, float]:
+    """The value of every input (key of :data:`INPUTS`) that scenario ``s`` sets."""
+    out = {}
+    for key, (_label, field, idx, *_rest) in INPUTS.items():
+        v = getattr(s, field)
+        out[key] = float(v[idx] if idx is not None else v)
+    return out
+
+
+def check_inputs(values: dict[str, float]) -> None:
+    """Raise :class:`InputError` naming the first input outside its range (or not finite)."""
+    for key, v in values.items():
+        label, _field, _idx, lo, hi, _step, unit = INPUTS[key]
+        if not math.isfinite(v) or v < lo - 1e-12 or v > hi + 1e-12:
+            raise InputError(
+                label, f"{v:g} {unit} is outside the allowed range [{lo:g}, {hi:g}] {unit}"
+            )
+
+
 class Panels:
     """The widgets of one tab (all handles are public attributes)."""
 
@@ -46,15 +66,14 @@ class Panels:
                 hint="; ".join(f"{k}: {v}" for k, v in CASE_DESCRIPTIONS.items()),
             )
             self.case_help = gui.add_markdown(f"<small>{CASE_DESCRIPTIONS[scenario.case]}</small>")
-            for key, (label, field, idx, lo, hi, step, unit) in INPUTS.items():
-                val = getattr(scenario, field)
-                val = val[idx] if idx is not None else val
+            initial = input_values(scenario)
+            for key, (label, _field, _idx, lo, hi, step, unit) in INPUTS.items():
                 self.inputs[key] = gui.add_slider(
                     f"{label} [{unit}]",
                     lo,
                     hi,
                     step,
-                    float(val),
+                    initial[key],
                     hint=f"allowed {lo:g} ... {hi:g} {unit}",
                 )
             self.input_msg = gui.add_markdown("")

@@ -7,7 +7,6 @@ number it shows comes from the dmc library (run in the worker) or from its publi
 from __future__ import annotations
 
 import json
-import math
 import threading
 import time
 from typing import TYPE_CHECKING, Any
@@ -17,7 +16,14 @@ import viser
 
 from app.debounce import Debouncer
 from app.figures import CHART_TITLES, FigureJson, placeholder
-from app.panels import INPUTS, Panels, compare_markdown, results_markdown
+from app.panels import (
+    INPUTS,
+    Panels,
+    check_inputs,
+    compare_markdown,
+    input_values,
+    results_markdown,
+)
 from app.scene import ChaserScene
 from app.tour import HOME_VIEW, run_tour
 from app.worker import SolveWorker
@@ -29,7 +35,16 @@ if TYPE_CHECKING:
     from app.main import Dashboard
 
 DEBOUNCE_S = 0.25
+TARGET_KEYS = ("tx", "ty", "tz")
 FPS = 30.0
+
+
+def _valid(values: dict[str, float]) -> bool:
+    try:
+        check_inputs(values)
+    except InputError:
+        return False
+    return True
 
 
 class Session:
@@ -107,12 +122,7 @@ class Session:
     # ================================================================ inputs
     def _scenario_from_inputs(self) -> Scenario:
         vals = {k: float(h.value) for k, h in self.ui.inputs.items()}
-        for key, (label, _f, _i, lo, hi, _s, unit) in INPUTS.items():
-            v = vals[key]
-            if not math.isfinite(v) or v < lo - 1e-12 or v > hi + 1e-12:
-                raise InputError(
-                    label, f"{v} {unit} is outside the allowed range [{lo:g}, {hi:g}] {unit}"
-                )
+        check_inputs(vals)
         return self.scenario.with_(
             case=str(self.ui.case.value),
             target=(vals["tx"], vals["ty"], vals["tz"]),
@@ -128,10 +138,10 @@ class Session:
         self.ui.case_help.content = (
             f"<small>{CASE_DESCRIPTIONS.get(str(self.ui.case.value), '')}</small>"
         )
-        target = np.array([float(self.ui.inputs[k].value) for k in ("tx", "ty", "tz")])
-        lo, hi = INPUTS["tx"][3], INPUTS["tx"][4]
-        if key in ("tx", "ty", "tz") and np.all((target >= lo) & (target <= hi)):
-            self.scene.set_target(target)
+        if key in TARGET_KEYS:
+            target = {k: float(self.ui.inputs[k].value) for k in TARGET_KEYS}
+            if _valid(target):
+                self.scene.set_target(np.array(list(target.values())))
         self._request_solve()
 
     def _on_gizmo(self, event: Any) -> None:
@@ -139,11 +149,11 @@ class Session:
         self.scene.set_target(pos, move_gizmo=False)
         if event.phase != "end":
             return
-        lo, hi = INPUTS["tx"][3], INPUTS["tx"][4]
-        if np.any(pos < lo) or np.any(pos > hi):
+        try:
+            check_inputs(dict(zip(TARGET_KEYS, pos.tolist(), strict=True)))
+        except InputError as exc:
             self.ui.input_msg.content = (
-                f"**Grasp point out of range:** each axis must lie in "
-                f"[{lo:g}, {hi:g}] m; the gizmo was put back."
+                f"**Grasp point out of range:** {exc}; the gizmo was put back."
             )
             self.scene.set_target(np.array(self.scenario.target))
             return
@@ -155,9 +165,8 @@ class Session:
         """Put a scenario's values into the widgets without triggering solves."""
         self._quiet += 1
         try:
-            for key, (_l, field, idx, lo, hi, _s, _u) in INPUTS.items():
-                v = getattr(s, field)
-                v = float(v[idx] if idx is not None else v)
+            for key, v in input_values(s).items():
+                lo, hi = INPUTS[key][3], INPUTS[key][4]
                 self.ui.inputs[key].value = min(max(v, lo), hi)
             self.ui.case.value = s.case
             self.ui.case_help.content = f"<small>{CASE_DESCRIPTIONS[s.case]}</small>"
@@ -185,15 +194,7 @@ class Session:
             text = uploaded.content.decode("utf-8")
             s = scenario_from_sidecar(text)
             x0 = initial_guess_from_sidecar(json.loads(text))
-            for label, field, idx, lo, hi, _st, unit in INPUTS.values():
-                v = getattr(s, field)
-                v = float(v[idx] if idx is not None else v)
-                if not lo <= v <= hi:
-                    raise InputError(
-                        field,
-                        f"{label} = {v:g} {unit} is outside the dashboard's "
-                        f"range [{lo:g}, {hi:g}] {unit}",
-                    )
+            check_inputs(input_values(s))
         except (InputError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             self._notify("Scenario not loaded", f"{uploaded.name}: {exc}", "red")
             return

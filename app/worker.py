@@ -77,10 +77,12 @@ def _serve(conn: Connection, latest: Any) -> None:  # runs in the child process
             "sidecar": sidecar(res),
         }
         if want_figures:  # the animation can start before the charts are built
-            out["ghost"] = without_wheels(model, res.trajectory).table()
+            ghost = without_wheels(model, res.trajectory)
+            out["ghost"] = ghost.table()
             out["total_s"] = time.perf_counter() - t0
             conn.send(out)
-            figs = all_figures(model, {scenario.case: res.trajectory}, scenario)
+            plans = {scenario.case: res.trajectory}
+            figs = all_figures(model, plans, scenario, {scenario.case: ghost})
             return {
                 "type": "figures",
                 "id": rid,

@@ -142,8 +142,13 @@ def joint_rates(plans: Plans) -> go.Figure:
     )
 
 
-def base_attitude(model: ChaserModel, plans: Plans) -> go.Figure:
-    """Base attitude deviation with DMC (≈ 0) and for the same arm path with idle wheels."""
+def base_attitude(model: ChaserModel, plans: Plans, ghosts: Plans | None = None) -> go.Figure:
+    """Base attitude deviation with DMC (≈ 0) and for the same arm path with idle wheels.
+
+    Args:
+        ghosts: the plans' :func:`dmc.rollout.without_wheels` trajectories, if already
+            computed (by label); computed here otherwise.
+    """
     fig = go.Figure()
     for i, (label, tr) in enumerate(plans.items()):
         c = _color(label, i)
@@ -153,7 +158,7 @@ def base_attitude(model: ChaserModel, plans: Plans) -> go.Figure:
                 x=tr.t, y=np.degrees(dev), name=f"{label} with DMC", line={"color": c, "width": 2}
             )
         )
-        ghost = without_wheels(model, tr)
+        ghost = ghosts[label] if ghosts and label in ghosts else without_wheels(model, tr)
         ang = rotation_angle(matrix_from_wxyz(ghost.base_wxyz))
         fig.add_trace(
             go.Scatter(
@@ -207,13 +212,15 @@ def momentum_split(model: ChaserModel, plans: Plans) -> go.Figure:
     return _layout(fig, "Angular momentum: arm vs. wheels (the DMC balance)", 480)
 
 
-def all_figures(model: ChaserModel, plans: Plans, scenario: Scenario) -> dict[str, go.Figure]:
-    """Every figure, keyed by a short name."""
+def all_figures(
+    model: ChaserModel, plans: Plans, scenario: Scenario, ghosts: Plans | None = None
+) -> dict[str, go.Figure]:
+    """Every figure, keyed by a short name (``ghosts``: see :func:`base_attitude`)."""
     return {
         "position": end_effector_position(plans, scenario),
         "velocity": end_effector_velocity(plans, scenario),
         "torque": wheel_torques(plans, scenario),
         "joint_rates": joint_rates(plans),
-        "attitude": base_attitude(model, plans),
+        "attitude": base_attitude(model, plans, ghosts),
         "momentum": momentum_split(model, plans),
     }

@@ -47,8 +47,7 @@ class Metrics(NamedTuple):
 def base_attitude_deviation(model: ChaserModel, traj: Trajectory) -> np.ndarray:
     """(N,) [rad] rotation angle of the base implied by momentum conservation (L = 0)."""
     q, dq = joint_state(traj)
-    R, _ = free_floating_attitude(model, traj.t, q, dq)
-    return rotation_angle(R)
+    return rotation_angle(free_floating_attitude(model, traj.t, q, dq).R)
 
 
 def plan_metrics(model: ChaserModel, scenario: Scenario, traj: Trajectory) -> Metrics:

@@ -165,6 +165,11 @@ class DmcKinematics(NamedTuple):
     p_ee_rel: Array
     r_g_rel: Array
 
+    def ee_position(self, r_g0: Array) -> Array:
+        """r_h (..., 3) [m] in the inertial frame when the centre of mass stays at ``r_g0``
+        (3,): the base sits at r_g0 - r_g_rel."""
+        return self.p_ee_rel - self.r_g_rel + r_g0
+
 
 def dmc_kinematics(model: ChaserModel, q_arm: Array) -> DmcKinematics:
     """:class:`DmcKinematics` at arm angles ``q_arm`` (..., 7) [rad].

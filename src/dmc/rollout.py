@@ -16,6 +16,7 @@ version of a plan it gives the "no DMC" contrast; fed the plan itself, the attit
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -61,7 +62,7 @@ def dmc_trajectory(
     K = dmc_kinematics(model, q_arm)
     r_g0 = K.r_g_rel[0]  # base at the origin at t = 0 (contract)
     base_pos = r_g0 - K.r_g_rel
-    ee_pos = K.p_ee_rel + base_pos
+    ee_pos = K.ee_position(r_g0)
     ee_vel = np.einsum("nij,nj->ni", K.J_star, dq_arm)
     tau = wheel_torques(model.wheel_spin_inertia, dq_rw, float(t[1] - t[0]))
     wxyz = np.tile([1.0, 0.0, 0.0, 0.0], (len(t), 1))
@@ -124,17 +125,26 @@ def base_angular_velocity(model: ChaserModel, q: Array, dq: Array) -> Array:
     return -np.linalg.solve(mm.Ht_b, h[..., None])[..., 0]
 
 
-def free_floating_attitude(
-    model: ChaserModel, t: Array, q: Array, dq: Array
-) -> tuple[Array, Array]:
+class FreeFloatingBase(NamedTuple):
+    """Base motion that momentum conservation produces (:func:`free_floating_attitude`).
+
+    Attributes:
+        R: (N, 3, 3) R_inertial_base; p: (N, 3) [m] base centroid;
+        omega: (N, 3) [rad/s] base angular velocity in the base frame.
+    """
+
+    R: Array
+    p: Array
+    omega: Array
+
+
+def free_floating_attitude(model: ChaserModel, t: Array, q: Array, dq: Array) -> FreeFloatingBase:
     """Base attitude and position that L = 0, P = 0 produce for sampled joint motion.
 
     Integrates Ṙ = R ω̂_b on SO(3) (R_{k+1} = R_k Exp(Δt (ω_k + ω_{k+1}) / 2)).
 
     Args:
         t: (N,) [s]; q, dq: (N, n) joint angles and rates (arm and wheels).
-    Returns:
-        R_inertial_base (N, 3, 3) and p_inertial_base (N, 3) [m].
     """
     omega = base_angular_velocity(model, q, dq)
     R = np.empty((len(t), 3, 3))
@@ -143,7 +153,7 @@ def free_floating_attitude(
         R[k + 1] = R[k] @ exp_so3((t[k + 1] - t[k]) * 0.5 * (omega[k] + omega[k + 1]))
     c_rel = center_of_mass(model, link_poses(model, q))  # in base frame, base at origin
     p = c_rel[0] - np.einsum("nij,nj->ni", R, c_rel)
-    return R, p
+    return FreeFloatingBase(R, p, omega)
 
 
 def joint_state(traj: Trajectory) -> tuple[Array, Array]:
@@ -159,11 +169,11 @@ def without_wheels(model: ChaserModel, traj: Trajectory) -> Trajectory:
     q, dq = joint_state(traj)
     q[:, model.wheels] = traj.q_rw[0]
     dq[:, model.wheels] = 0.0
-    R, p = free_floating_attitude(model, traj.t, q, dq)
+    R, p, omega = free_floating_attitude(model, traj.t, q, dq)
     poses = link_poses(model, q, R, p)
     ee = poses.p[:, model.ee_body]
     mm = momentum_matrices(model, q, R, p, poses=poses)
-    omega_w = np.einsum("nij,nj->ni", R, base_angular_velocity(model, q, dq))
+    omega_w = np.einsum("nij,nj->ni", R, omega)
     v_b = base_velocity(mm, omega_w, dq, model)
     v_ee = (
         v_b

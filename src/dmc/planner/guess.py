@@ -33,9 +33,7 @@ class Reach(NamedTuple):
 
 def dmc_position(model: ChaserModel, q_arm: NDArray, q0_arm: NDArray) -> NDArray:
     """r_h (..., 3) [m] under DMC: the base stays level and recoils so r_g stays at r_g(t_0)."""
-    K = dmc_kinematics(model, q_arm)
-    K0 = dmc_kinematics(model, q0_arm)
-    return K.p_ee_rel - K.r_g_rel + K0.r_g_rel
+    return dmc_kinematics(model, q_arm).ee_position(dmc_kinematics(model, q0_arm).r_g_rel)
 
 
 def reach_configuration(
@@ -61,8 +59,7 @@ def reach_configuration(
         return q
 
     def res(z: NDArray) -> NDArray:
-        K = dmc_kinematics(model, full(z))
-        return K.p_ee_rel - K.r_g_rel + r_g0 - target
+        return dmc_kinematics(model, full(z)).ee_position(r_g0) - target
 
     def jac(z: NDArray) -> NDArray:
         return dmc_kinematics(model, full(z)).J_star[:, idx]

@@ -76,6 +76,7 @@ class Problem:
         pivots: the three joints of the basic solution (C3), else None.
         x0: (nx,) initial guess (scaled control points).
         q_reach: (7,) [rad] the inverse-kinematics configuration the guess heads to.
+        r_g0: (3,) [m] the chaser's centre of mass, which DMC keeps fixed.
     """
 
     model: ChaserModel
@@ -87,6 +88,7 @@ class Problem:
     pivots: tuple[int, int, int] | None
     x0: Array
     q_reach: Array
+    r_g0: Array
     _memo: dict = field(default_factory=dict, repr=False)  # last evaluations, by x
     _basis_memo: dict = field(default_factory=dict, repr=False)  # basis matrices, by grid
 
@@ -108,6 +110,11 @@ class Problem:
         return (("wheel", 3),)
 
     @property
+    def inverse(self) -> str:
+        """The generalized inverse of eq. (3): "basic" for C3, else "pinv"."""
+        return "basic" if self.case == "C3" else "pinv"
+
+    @property
     def nx(self) -> int:
         return sum(w for _, w in self.profiles) * (self.basis.n_knots - 1)
 
@@ -121,6 +128,17 @@ class Problem:
             out.append(np.concatenate([np.zeros((B, 1, w), dtype=C.dtype), C], axis=1))
             i += n
         return out
+
+    def _blocks(self, x: Array) -> list[Array]:
+        """Control points of one x, each (M, width)."""
+        return [C[0] for C in self.control_points(np.asarray(x, dtype=float)[None, :])]
+
+    def _wheel_case_rates(self, K, B_t: Array, blocks: list[Array]) -> tuple[Array, Array]:
+        """(φ̇_r, φ̇_m) at the times of basis matrix B_t for C2-C4: the wheel-rate profile and
+        eq. (3) at the arm configurations of K (leading batch dimensions allowed)."""
+        u = np.einsum("nm,...mj->...nj", B_t, blocks[0])
+        z = np.einsum("nm,...mj->...nj", B_t, blocks[1]) if self.case == "C4" else None
+        return u, arm_rates_from_wheels(K.Ht_bm, K.Ht_br, u, self.inverse, z, self.pivots)
 
     def pack(self, controls: list[Array]) -> Array:
         """Inverse of :meth:`control_points` for one x: list of (M, width) -> (nx,)."""
@@ -174,21 +192,13 @@ class Problem:
             blocks = self.control_points(X)
             q = self._rollout(blocks, t)
             K = dmc_kinematics(model, q)
-            u = np.einsum("nm,bmj->bnj", self._basis_at(t)[0], blocks[0])
-            z = (
-                np.einsum("nm,bmj->bnj", self._basis_at(t)[0], blocks[1])
-                if self.case == "C4"
-                else None
-            )
-            inverse = "basic" if self.case == "C3" else "pinv"
-            dq = arm_rates_from_wheels(K.Ht_bm, K.Ht_br, u, inverse, z, self.pivots)
+            _, dq = self._wheel_case_rates(K, self._basis_at(t)[0], blocks)
             u_out = np.einsum("nm,bmj->bnj", self._basis_at(self.t)[0], blocks[0])
             tau = model.wheel_spin_inertia * np.diff(u_out, axis=1) / s.dt
         v = np.einsum("bnij,bnj->bni", K.J_star, dq)
         speed = np.sqrt(np.sum(v * v, axis=-1) + EPS_SPEED**2)
         obj = np.trapezoid(speed, t, axis=-1)
-        r_g0 = dmc_kinematics(model, np.asarray(s.q0_arm)).r_g_rel
-        p_f = K.p_ee_rel[:, -1] - K.r_g_rel[:, -1] + r_g0
+        p_f = K.ee_position(self.r_g0)[:, -1]
         eq = np.concatenate(
             [p_f - np.asarray(s.target), (v[:, -1] - np.asarray(s.v_final)) * VEL_SCALE], axis=-1
         )
@@ -234,9 +244,8 @@ class Problem:
         w[0] = w[-1] = s.dt / 2
         obj = float(np.sum(w * speed))
         d_obj = np.einsum("n,ni,nik->k", w / speed, v, Jv)
-        r_g0 = dmc_kinematics(model, np.asarray(s.q0_arm)).r_g_rel
-        pf_c = K.p_ee_rel[:, -1] - K.r_g_rel[:, -1]  # (7, 3)
-        p_f = pf_c[0].real + r_g0
+        pf_c = K.ee_position(self.r_g0)[:, -1]  # (7, 3)
+        p_f = pf_c[0].real
         Dp = (pf_c.imag / H_CS).T  # (3, 7)
         Jp = np.einsum("aj,m->amj", Dp, A1[-1]).reshape(3, -1) * scale
         eq = np.concatenate(
@@ -275,7 +284,7 @@ class Problem:
     def trajectory(self, x: Array) -> Trajectory:
         """The state trajectory of x on the output samples (section 4.1's rollout)."""
         s, model = self.scenario, self.model
-        blocks = [C[0] for C in self.control_points(np.asarray(x, dtype=float)[None, :])]
+        blocks = self._blocks(x)
         B_t, A_t = self._basis_at(self.t)
         q0_rw = np.asarray(s.q0_rw, dtype=float)
         if self.case == "C1":
@@ -288,18 +297,13 @@ class Problem:
         # the compiled RK4 of eq. (3) on the output grid (same steps as
         # dmc.rollout.rollout_wheel_rates, which the tests compare it with)
         q = self._rollout([C[None] for C in blocks], self.t)[0]
-        K = dmc_kinematics(model, q)
-        u = B_t @ blocks[0]
-        z = B_t @ blocks[1] if self.case == "C4" else None
-        inverse = "basic" if self.case == "C3" else "pinv"
-        dq = arm_rates_from_wheels(K.Ht_bm, K.Ht_br, u, inverse, z, self.pivots)
+        u, dq = self._wheel_case_rates(dmc_kinematics(model, q), B_t, blocks)
         q_rw = q0_rw + A_t @ blocks[0]  # exact integral of the wheel-rate spline
         return dmc_trajectory(model, self.t, q, dq, q_rw, u)
 
     def rate_functions(self, x: Array) -> list:
         """The rate profiles of x as functions of time [s] -> (width,) [rad/s]."""
-        blocks = [C[0] for C in self.control_points(np.asarray(x, dtype=float)[None, :])]
-        return [_profile_fn(self.basis, C) for C in blocks]
+        return [_profile_fn(self.basis, C) for C in self._blocks(x)]
 
 
 def _cumtrapz(f: Array, t: Array) -> Array:
@@ -348,7 +352,8 @@ def build_problem(
     else:
         steps = min(s.n_samples - 1, MAX_OPT_STEPS)
         t_opt = np.linspace(0.0, s.t_f, steps + 1)
-    prob = Problem(model, s, s.case, basis, t, t_opt, pivots, np.zeros(0), reach.q_arm)
+    r_g0 = dmc_kinematics(model, q0).r_g_rel
+    prob = Problem(model, s, s.case, basis, t, t_opt, pivots, np.zeros(0), reach.q_arm, r_g0)
     if warm_start is not None and len(warm_start) == prob.nx and np.all(np.isfinite(warm_start)):
         prob.x0 = np.asarray(warm_start, dtype=float).copy()
     else:
@@ -362,13 +367,12 @@ def _initial_guess(prob: Problem) -> Array:
     those plus ζ̇ = the path's own rates (C4, which then reproduces the path exactly)."""
     s = prob.scenario
     t = prob.t
-    tau = t / s.t_f
-    _, ds = smooth_step(tau)
-    dq = np.outer(ds / s.t_f, prob.q_reach - np.asarray(s.q0_arm))
+    step, ds = smooth_step(t / s.t_f)
+    delta = prob.q_reach - np.asarray(s.q0_arm)
+    dq = np.outer(ds / s.t_f, delta)
     if prob.case == "C1":
         return prob.pack([prob.basis.fit(t, dq)])
-    sst, _ = smooth_step(tau)
-    q = np.asarray(s.q0_arm) + np.outer(sst, prob.q_reach - np.asarray(s.q0_arm))
+    q = np.asarray(s.q0_arm) + np.outer(step, delta)
     K = dmc_kinematics(prob.model, q)
     u = wheel_rates_from_arm(K.Ht_bm, K.Ht_br, dq)
     blocks = [prob.basis.fit(t, u)]
