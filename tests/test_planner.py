@@ -157,6 +157,22 @@ def test_problem_is_inspectable_and_gradients_exact(model, case):
         )
 
 
+@pytest.mark.parametrize("case", ("C2", "C3", "C4"))
+def test_rollout_sensitivities_match_finite_differences(model, case):
+    """The RK4 sensitivities dφ_m/dx that the wheel cases' gradients are built from, against
+    central differences of the plain rollout (angles at every sample, every 4th entry of x)."""
+    prob = build_problem(model, PAPER_SCENARIO.with_(case=case, n_knots=5))
+    x = prob.x0 + 0.01 * np.random.default_rng(2).normal(size=prob.nx)
+    q, S = prob._rollout_sens(prob._blocks(x), prob.t_opt)
+    np.testing.assert_allclose(q, prob.q_opt(x), atol=1e-12)
+    h = 1e-6
+    for k in range(0, prob.nx, 4):
+        e = np.zeros(prob.nx)
+        e[k] = h
+        fd = (prob.q_opt(x + e) - prob.q_opt(x - e)) / (2 * h)
+        np.testing.assert_allclose(S[:, :, k], fd, rtol=1e-5, atol=1e-8)
+
+
 def test_warm_start_resolves_a_nearby_target(model, paper_plans):
     base = paper_plans["C2"]
     moved = base.scenario.with_(target=(1.82, -1.79, 1.69))

@@ -304,3 +304,156 @@ def rollout_wheels(
                 y[j] += h[n] / 6.0 * (kk[0, j] + 2.0 * kk[1, j] + 2.0 * kk[2, j] + kk[3, j])
                 Q[b, n + 1, j] = y[j]
     return Q
+
+
+@njit(cache=True, nogil=True)
+def rollout_wheels_sens(
+    q0,
+    U,
+    Z,
+    Bst,
+    su,
+    sz,
+    h,
+    mode,
+    piv,
+    hcs,
+    Ht_br,
+    Rpj,
+    ppj,
+    axis,
+    mass,
+    com,
+    inertia,
+    p_ee_off,
+    first_rest,
+    w,
+):
+    """RK4 of eq. (3) as :func:`rollout_wheels` for one real copy, with the forward
+    sensitivities S = dφ_m/dx of the angles to the profiles' scaled control points x.
+
+    The right-hand side f(φ_m, t) = A(φ_m) φ̇_r(t) + N(φ_m) ζ̇(t) is linear in the rates, which
+    are linear in x (φ̇_r(t) = su B(t) C_r, ζ̇ likewise), so at every RK4 stage
+    df/dx = (∂f/∂φ_m) S + [A ⊗ su B(t), N ⊗ sz B(t)]; ∂f/∂φ_m (7 x 7) comes from complex steps
+    of size ``hcs`` in the seven angles. This costs 7 complex configurations per stage instead
+    of one per entry of x.
+
+    U: (4N, 3) wheel rates at the stage times; Z: (4N, 7) null-space rates or (0, 7);
+    Bst: (4N, M1) basis values at the stage times for the M1 free control points;
+    x = [C_r (M1, 3) row-major, C_z (M1, 7) row-major if Z is not empty].
+    Returns Q (N+1, 7), S (N+1, 7, nx).
+    """
+    N = h.shape[0]
+    M1 = Bst.shape[1]
+    has_z = Z.shape[0] > 0
+    nx = M1 * 3 + (M1 * 7 if has_z else 0)
+    Q = np.zeros((N + 1, 7))
+    S = np.zeros((N + 1, 7, nx))
+    Ht = np.zeros((3, 7))
+    Js = np.zeros((3, 7))
+    pe = np.zeros(3)
+    rg = np.zeros(3)
+    Htc = np.zeros((3, 7), np.complex128)
+    Jsc = np.zeros((3, 7), np.complex128)
+    pec = np.zeros(3, np.complex128)
+    rgc = np.zeros(3, np.complex128)
+    yc = np.zeros(7, np.complex128)
+    outc = np.zeros(7, np.complex128)
+    Ht_brc = Ht_br.astype(np.complex128)
+    y = q0.copy()
+    Sy = np.zeros((7, nx))
+    ys = np.zeros(7)
+    Ss = np.zeros((7, nx))
+    kk = np.zeros((4, 7))
+    dk = np.zeros((4, 7, nx))
+    Fq = np.zeros((7, 7))
+    A = np.zeros((7, 3))
+    Nm = np.zeros((7, 7))
+    col = np.zeros(7)
+    e3 = np.zeros(3)
+    e7 = np.zeros(7)
+    zero3 = np.zeros(3)
+    empty = np.zeros(0)
+    emptyc = np.zeros(0, np.complex128)
+    for j in range(7):
+        Q[0, j] = q0[j]
+    for n in range(N):
+        for s in range(4):
+            if s == 0:
+                ys[:] = y
+                Ss[:, :] = Sy
+            else:
+                fac = h[n] * (0.5 if s < 3 else 1.0)
+                for j in range(7):
+                    ys[j] = y[j] + fac * kk[s - 1, j]
+                    for c in range(nx):
+                        Ss[j, c] = Sy[j, c] + fac * dk[s - 1, j, c]
+            idx = 4 * n + s
+            arm_state(
+                ys, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w, Ht, Js, pe, rg
+            )
+            zz = Z[idx] if has_z else empty
+            arm_rates(Ht, Ht_br, U[idx], zz, mode, piv, kk[s])
+            zc = Z[idx].astype(np.complex128) if has_z else emptyc
+            uc = U[idx].astype(np.complex128)
+            for j in range(7):
+                for i in range(7):
+                    yc[i] = ys[i]
+                yc[j] += 1j * hcs
+                arm_state(
+                    yc,
+                    Rpj,
+                    ppj,
+                    axis,
+                    mass,
+                    com,
+                    inertia,
+                    p_ee_off,
+                    first_rest,
+                    w,
+                    Htc,
+                    Jsc,
+                    pec,
+                    rgc,
+                )
+                arm_rates(Htc, Ht_brc, uc, zc, mode, piv, outc)
+                for i in range(7):
+                    Fq[i, j] = outc[i].imag / hcs
+            for j in range(3):
+                for i in range(3):
+                    e3[i] = 1.0 if i == j else 0.0
+                arm_rates(Ht, Ht_br, e3, empty, mode, piv, col)
+                for i in range(7):
+                    A[i, j] = col[i] * su
+            if has_z:
+                for k in range(7):
+                    for i in range(7):
+                        e7[i] = 1.0 if i == k else 0.0
+                    arm_rates(Ht, Ht_br, zero3, e7, mode, piv, col)
+                    for i in range(7):
+                        Nm[i, k] = col[i] * sz
+            for r in range(7):
+                for c in range(nx):
+                    acc = 0.0
+                    for j in range(7):
+                        acc += Fq[r, j] * Ss[j, c]
+                    dk[s, r, c] = acc
+                for m in range(M1):
+                    b = Bst[idx, m]
+                    if b == 0.0:
+                        continue
+                    for j in range(3):
+                        dk[s, r, m * 3 + j] += A[r, j] * b
+                    if has_z:
+                        off = M1 * 3 + m * 7
+                        for k in range(7):
+                            dk[s, r, off + k] += Nm[r, k] * b
+        for j in range(7):
+            y[j] += h[n] / 6.0 * (kk[0, j] + 2.0 * kk[1, j] + 2.0 * kk[2, j] + kk[3, j])
+            Q[n + 1, j] = y[j]
+            for c in range(nx):
+                Sy[j, c] += (
+                    h[n] / 6.0 * (dk[0, j, c] + 2.0 * dk[1, j, c] + 2.0 * dk[2, j, c] + dk[3, j, c])
+                )
+                S[n + 1, j, c] = Sy[j, c]
+    return Q, S

@@ -39,7 +39,12 @@ from dmc.collision import (
     signed_distances,
     sphere_distances,
 )
-from dmc.dmc_maps import arm_rates_from_wheels, qr_pivots, wheel_rates_from_arm
+from dmc.dmc_maps import (
+    arm_rates_from_wheels,
+    null_space_projector,
+    qr_pivots,
+    wheel_rates_from_arm,
+)
 from dmc.errors import InfeasiblePlanError
 from dmc.kinematics import link_poses
 from dmc.model import ChaserModel
@@ -209,18 +214,7 @@ class Problem:
             q = self.q_opt(x)
             dqdx = self._c1_dq_dx()
         elif jacobian:
-            X = x[None, :] + 1j * H_CS * np.eye(len(x))
-            obj, eq, ineq, qc = self._outputs(X)
-            ev = Evaluation(
-                float(obj[0].real),
-                eq[0].real,
-                ineq[0].real,
-                obj.imag / H_CS,
-                eq.imag.T / H_CS,
-                ineq.imag.T / H_CS,
-            )
-            q = qc[0].real
-            dqdx = np.moveaxis(qc.imag / H_CS, 0, -1)  # (N, 7, nx)
+            ev, q, dqdx = self._wheel_with_jacobian(x)
         else:
             obj, eq, ineq, qr = self._outputs(x[None, :])
             ev = Evaluation(float(obj[0]), eq[0], ineq[0])
@@ -420,6 +414,94 @@ class Problem:
             ineq += [1 - rate, 1 + rate]
             d_ineq += [-Jrate, Jrate]
         return Evaluation(obj, eq, np.concatenate(ineq), d_obj, d_eq, np.vstack(d_ineq))
+
+    def _wheel_with_jacobian(self, x: Array) -> tuple[Evaluation, Array, Array]:
+        """C2-C4 with exact derivatives: the RK4 rollout carries its forward sensitivities
+        S = dφ_m/dx (``_kernels.rollout_wheels_sens``); every output at sample i is a function
+        of (φ_m(t_i), x), differentiated in the angles by complex steps in the 7 angles per
+        sample (as in C1) and in x directly (the rates are linear in x), then the chain rule.
+        The values are those of :meth:`_outputs`. Returns the evaluation, φ_m (N, 7) and S
+        (N, 7, nx) on the optimizer grid."""
+        s, model = self.scenario, self.model
+        t = self.t_opt
+        blocks = self._blocks(x)
+        q, S = self._rollout_sens(blocks, t)
+        B_t = self._basis_at(t)[0]
+        u = B_t @ blocks[0]
+        z = B_t @ blocks[1] if self.case == "C4" else None
+        Qc = q[None] + 1j * H_CS * np.eye(7)[:, None, :]  # (7, N, 7)
+        K = dmc_kinematics(model, Qc)
+        dq_c = arm_rates_from_wheels(K.Ht_bm, K.Ht_br, u, self.inverse, z, self.pivots)
+        v_c = np.einsum("knij,knj->kni", K.J_star, dq_c)
+        dq, v = dq_c[0].real, v_c[0].real
+        Ddq_q = np.moveaxis(dq_c.imag / H_CS, 0, -1)  # (N, 7, 7)
+        Dv_q = np.moveaxis(v_c.imag / H_CS, 0, -1)  # (N, 3, 7)
+        Ht_bm, J_star = K.Ht_bm[0].real, K.J_star[0].real
+        Ht_br = np.broadcast_to(K.Ht_br[0, 0].real, (len(t), 1, 3, 3))
+        n, M1 = len(t), self.basis.n_knots - 1
+        B1 = B_t[:, 1:]
+        A = arm_rates_from_wheels(Ht_bm[:, None], Ht_br, np.eye(3), self.inverse, None, self.pivots)
+        direct = [np.einsum("nji,nm->nimj", A, B1).reshape(n, 7, -1) * SCALE["wheel"]]
+        if self.case == "C4":
+            Pn = null_space_projector(Ht_bm)
+            direct.append(np.einsum("nik,nm->nimk", Pn, B1).reshape(n, 7, -1) * SCALE["zeta"])
+        Ddq_x = np.concatenate(direct, axis=-1)  # (N, 7, nx) at fixed angles
+        Ddq = np.einsum("nij,njx->nix", Ddq_q, S) + Ddq_x
+        Dv = np.einsum("nij,njx->nix", Dv_q, S) + np.einsum("nij,njx->nix", J_star, Ddq_x)
+        speed = np.sqrt(np.sum(v * v, axis=-1) + EPS_SPEED**2)
+        wts = np.concatenate([[0.0], np.diff(t)]) / 2 + np.concatenate([np.diff(t), [0.0]]) / 2
+        obj = float(np.sum(wts * speed))
+        d_obj = np.einsum("n,ni,nix->x", wts / speed, v, Dv)
+        pf_c = K.ee_position(self.r_g0)[:, -1]  # (7, 3)
+        eq = np.concatenate(
+            [pf_c[0].real - np.asarray(s.target), (v[-1] - np.asarray(s.v_final)) * VEL_SCALE]
+        )
+        d_eq = np.vstack([(pf_c.imag / H_CS).T @ S[-1], Dv[-1] * VEL_SCALE])
+        # torques (8) on the output samples: linear in the wheel-rate control points
+        B_out = self._basis_at(self.t)[0][:, 1:]
+        tau_lim = s.tau_max * INNER
+        Isp = model.wheel_spin_inertia
+        u_out = B_out @ blocks[0][1:]
+        tau = (Isp * np.diff(u_out, axis=0) / s.dt / tau_lim).ravel()
+        dB = np.diff(B_out, axis=0) / s.dt / tau_lim * SCALE["wheel"]  # (N_out - 1, M1)
+        Jtau3 = np.zeros((len(self.t) - 1, 3, self.nx))
+        Jtau3[:, :, : 3 * M1] = np.einsum("nm,j,jk->njmk", dB, Isp, np.eye(3)).reshape(
+            len(self.t) - 1, 3, -1
+        )
+        Jtau = Jtau3.reshape(-1, self.nx)
+        lo = model.q_lower[model.arm] + JOINT_MARGIN
+        hi = model.q_upper[model.arm] - JOINT_MARGIN
+        r_lim = model.dq_max[model.arm] * INNER
+        rate = (dq[1:] / r_lim).ravel()
+        Jrate = (Ddq[1:] / r_lim[None, :, None]).reshape(-1, self.nx)
+        Jq = S.reshape(-1, self.nx)
+        ineq = np.concatenate(
+            [1 - tau, 1 + tau, (q - lo).ravel(), (hi - q).ravel(), 1 - rate, 1 + rate]
+        )
+        d_ineq = np.vstack([-Jtau, Jtau, Jq, -Jq, -Jrate, Jrate])
+        return Evaluation(obj, eq, ineq, d_obj, d_eq, d_ineq), q, S
+
+    def _rollout_sens(self, blocks: list[Array], t: Array) -> tuple[Array, Array]:
+        """φ_m (len(t), 7) from eq. (3) by RK4 on grid t and its sensitivity (len(t), 7, nx)."""
+        stage_t = _stage_times(t)
+        Bst = self._basis_at(stage_t)[0]
+        U = np.ascontiguousarray(Bst @ blocks[0])
+        Z = np.ascontiguousarray(Bst @ blocks[1]) if self.case == "C4" else np.zeros((0, 7))
+        mode = 1 if self.case == "C3" else 0
+        piv = np.asarray(self.pivots if self.pivots is not None else (0, 1, 2), dtype=np.int64)
+        return _kernels.rollout_wheels_sens(
+            np.asarray(self.scenario.q0_arm, dtype=float),
+            U,
+            Z,
+            np.ascontiguousarray(Bst[:, 1:]),
+            SCALE["wheel"],
+            SCALE["zeta"],
+            np.diff(t),
+            mode,
+            piv,
+            H_CS,
+            *kernel_constants(self.model),
+        )
 
     def _rollout(self, blocks: list[Array], t: Array) -> Array:
         """Arm angles (B, len(t), 7) from eq. (3) by RK4 on grid t, for B copies of the profiles."""
