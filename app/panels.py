@@ -114,6 +114,9 @@ class Panels:
                 "csv": gui.add_button("Download trajectory CSV"),
                 "sidecar": gui.add_button("Download JSON sidecar"),
                 "scenario": gui.add_button("Download scenario JSON"),
+                "replay": gui.add_button(
+                    "Download replay (HTML)", hint="one file that plays this plan offline"
+                ),
             }
             self.upload = gui.add_upload_button("Load scenario JSON", mime_type="application/json")
         with gui.add_folder("Presentation", expand_by_default=False):

@@ -30,6 +30,7 @@ from app.worker import SolveWorker
 from dmc import PAPER_SCENARIO, InputError, Scenario, Trajectory
 from dmc.export import initial_guess_from_sidecar, scenario_from_sidecar
 from dmc.planner.scenario import CASE_DESCRIPTIONS
+from dmc.replay import replay_html
 
 if TYPE_CHECKING:
     from app.main import Dashboard
@@ -381,6 +382,9 @@ class Session:
         case = self.result["scenario"]["case"]
         if what == "csv":
             name, data = f"dmc_plan_{case}.csv", self.traj.to_csv_text().encode()
+        elif what == "replay":
+            name = f"dmc_replay_{case}.html"
+            data = replay_html(self.model, self.traj, self.result["sidecar"]).encode()
         elif what == "sidecar":
             name = f"dmc_plan_{case}.json"
             data = json.dumps(self.result["sidecar"], indent=2).encode()

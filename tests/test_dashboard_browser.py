@@ -6,6 +6,8 @@ so the tests can compare what the page shows with the plan the server holds.
 
 from __future__ import annotations
 
+import json
+import re
 import time
 from pathlib import Path
 
@@ -20,6 +22,9 @@ playwright = pytest.importorskip("playwright.sync_api")
 CHROMIUM = Path(CHROMIUM_PATH)
 ARTIFACTS = Path(__file__).resolve().parents[1] / "test-artifacts"
 pytestmark = pytest.mark.browser
+REPLAY_DATA = re.compile(
+    r'<script type="application/json" id="dmc-replay-data">(.*?)</script>', re.S
+)
 
 
 @pytest.fixture(scope="module")
@@ -135,6 +140,12 @@ def test_download_csv_matches_contract(browser, dash):
     with page.expect_download(timeout=30_000) as dl:
         page.get_by_role("button", name="Download JSON sidecar").click()
     assert '"scenario"' in Path(dl.value.path()).read_text()
+    with page.expect_download(timeout=60_000) as dl:
+        page.get_by_role("button", name="Download replay (HTML)").click()
+    page_html = Path(dl.value.path()).read_text()
+    data = json.loads(REPLAY_DATA.search(page_html).group(1).replace("<\\/", "</"))
+    ee = np.asarray(data["ee_path"])
+    np.testing.assert_allclose(ee, tr.ee_pos, atol=2e-5)  # the plan on screen, in the file
     page.close()
 
 

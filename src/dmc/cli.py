@@ -1,4 +1,4 @@
-"""Command line: ``dmc plan`` and ``dmc reproduce`` (see ../shared/contract.md).
+"""Command line: ``dmc plan``, ``dmc reproduce`` and ``dmc replay`` (see ../shared/contract.md).
 
 Exit codes: 0 success (last stdout line is one JSON object), 2 bad input (names the option and
 its allowed range), 3 no feasible plan (says which constraint and by how much).
@@ -115,6 +115,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     rp = sub.add_parser("reproduce", help="rerun the paper's section 5 and write an HTML report")
     rp.add_argument("--out", default="reproduce", metavar="DIR", help="output folder")
+    rr = sub.add_parser(
+        "replay", help="write one self-contained HTML file that plays a plan (no server needed)"
+    )
+    rr.add_argument("csv", metavar="PLAN.csv", help="trajectory CSV (its JSON sidecar beside it)")
+    rr.add_argument("--out", default="replay.html", metavar="REPLAY.html", help="page to write")
     return p
 
 
@@ -198,11 +203,26 @@ def _cmd_reproduce(a: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_replay(a: argparse.Namespace) -> int:
+    from dmc.replay import write_replay
+
+    out = Path(a.out)
+    if out.suffix.lower() not in (".html", ".htm"):
+        raise InputError("--out", f"{a.out!r} must end in .html")
+    path = write_replay(a.csv, out)
+    size = path.stat().st_size
+    print(f"replay: {path} ({size / 1e6:.1f} MB, self-contained)")
+    print(json.dumps({"replay": str(path), "bytes": size}))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         if args.command == "plan":
             return _cmd_plan(args)
+        if args.command == "replay":
+            return _cmd_replay(args)
         return _cmd_reproduce(args)
     except InputError as exc:
         field = exc.field
