@@ -121,7 +121,9 @@ class Panels:
             self.upload = gui.add_upload_button("Load scenario JSON", mime_type="application/json")
         with gui.add_folder("Presentation", expand_by_default=False):
             self.present = gui.add_checkbox(
-                "Presentation mode", False, hint="larger text, clean scene"
+                "Presentation mode",
+                False,
+                hint="scene and one large chart, large text; Escape leaves",
             )
             self.tour = gui.add_button("Guided tour: C1, then C2, then C3")
             self.style = gui.add_html("")

@@ -24,8 +24,9 @@ from app.panels import (
     input_values,
     results_markdown,
 )
+from app.presentation import STYLE, Presentation
 from app.scene import ChaserScene
-from app.tour import HOME_VIEW, run_tour
+from app.tour import HOME_VIEW, Tour
 from app.worker import SolveWorker
 from dmc import PAPER_SCENARIO, InputError, Scenario, Trajectory
 from dmc.export import initial_guess_from_sidecar, scenario_from_sidecar
@@ -73,8 +74,8 @@ class Session:
         self._quiet = 0  # >0 while the session itself writes input values
         self._last_cursor = 0.0
         self._figs: dict[str, FigureJson]
-        self._tour: threading.Thread | None = None
-        self._tour_note: Any = None
+        self.tour: Tour | None = None
+        self.presentation: Presentation | None = None
 
         # space lighting: a sun and some earthshine, no HDRI (which also keeps software
         # WebGL fast)
@@ -351,6 +352,8 @@ class Session:
             if key in self.ui.plots:
                 self._figs[key] = FigureJson.compact(fig)
                 self.ui.plots[key].figure = self._figs[key].with_cursor(self.t)  # type: ignore[assignment]
+        if figures and self.presentation is not None:
+            self.presentation.refresh()
         if figures:
             self.events.append((time.perf_counter(), "charts", None))
 
@@ -413,6 +416,8 @@ class Session:
         for key, h in self.ui.plots.items():
             if self._figs[key].fig.get("data"):
                 h.figure = self._figs[key].with_cursor(self.t)  # type: ignore[assignment]
+        if self.presentation is not None:
+            self.presentation.refresh()
 
     def _playback_loop(self) -> None:
         last = time.monotonic()
@@ -442,13 +447,9 @@ class Session:
 
     # ================================================================ presentation
     def set_presentation(self, on: bool) -> None:
+        """Presentation layout on or off (see ``app.presentation``); off also ends the tour."""
         self.scene.set_clean(on)
-        self.ui.style.content = (
-            "<style>body, .mantine-Text-root, .mantine-InputWrapper-label, "
-            "button, input { font-size: 1.2rem !important; }</style>"
-            if on
-            else ""
-        )
+        self.ui.style.content = STYLE if on else ""
         self.client.gui.configure_theme(
             control_width="large",
             dark_mode=True,
@@ -456,24 +457,59 @@ class Session:
             brand_color=(255, 140, 40),
         )
         self.ui.caption.visible = on
+        with self._lock:
+            if on and self.presentation is None:
+                self.presentation = Presentation(self)
+            elif not on and self.presentation is not None:
+                self.presentation.close()
+                self.presentation = None
+                if self.tour is not None:
+                    self.tour.command("exit")
 
     def start_tour(self) -> None:
-        if self._tour is not None and self._tour.is_alive():
+        if self.tour is not None and self.tour.running:
             return
-        self._tour = threading.Thread(target=self._run_tour, daemon=True)
-        self._tour.start()
+        if not self.ui.present.value:
+            self.ui.present.value = True  # runs set_presentation(True)
+        self.tour = Tour(self)
+        self.tour.start()
 
-    def _run_tour(self) -> None:
-        run_tour(self)
+    def on_tour_button(self, label: str) -> None:
+        """The presentation panel's buttons (and the keys that click them)."""
+        if label == "Exit":
+            self.ui.present.value = False  # runs set_presentation(False)
+            return
+        if self.tour is None or not self.tour.running:
+            if label == "Next ▶":
+                self.start_tour()
+            return
+        self.tour.command({"◀ Back": "back", "Next ▶": "next"}.get(label, "pause"))
+
+    def set_tour_paused(self, paused: bool) -> None:
+        self.ui.playing.value = not paused
+        if self.presentation is not None:
+            self.presentation.set_paused(paused)
+
+    def show_tour_chart(self, key: str) -> None:
+        if self.presentation is not None:
+            self.presentation.show_chart(key)
+
+    def restart_playback(self, speed: float) -> None:
+        """Play the plan shown from t = 0 at ``speed`` (once)."""
+        self.ui.speed.value = f"×{speed:g}"
+        self.ui.loop.value = False
+        self.t = 0.0
+        self.ui.playing.value = True
+
+    def figure(self, key: str) -> FigureJson:
+        """The current figure of chart ``key`` (side-panel layout)."""
+        return self._figs[key]
 
     def show_caption(self, title: str, text: str) -> None:
-        """A tour caption: in the panel and over the scene (until the next one)."""
+        """A tour caption: in the presentation panel (large) and in the control panel."""
         self.ui.caption.content = f"### {title}\n{text}"
-        if self._tour_note is not None:
-            self._tour_note.remove()
-        self._tour_note = self.client.add_notification(
-            title, text.replace("**", ""), with_close_button=False, color="orange"
-        )
+        if self.presentation is not None:
+            self.presentation.show_caption(title, text)
 
     # ================================================================ misc
     def _notify(self, title: str, body: str, color: str) -> None:

@@ -1,10 +1,17 @@
-"""Presentation: the guided tour of the paper's scenario (C1, then C2, then C3) with a
-caption per step and a camera flight."""
+"""Presentation: the guided tour of the paper's scenario (C1, then C2, then C3, then what the
+plans keep), driving the camera, the presentation chart and a caption at every step.
+
+The tour runs on its own thread and takes commands from the presentation panel's buttons (and
+so from the arrow keys, Space and Escape): "next", "back", "pause" (toggles) and "exit".
+"""
 
 from __future__ import annotations
 
 import math
+import queue
+import threading
 import time
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -20,21 +27,57 @@ HOME_VIEW = ((-1.2, -6.4, 3.6), (1.1, -1.3, 1.3))
 VIEWS = (HOME_VIEW, ((-6.0, -3.0, 4.0), (1.2, -1.2, 1.5)), ((2.0, -7.5, 7.0), (1.4, -1.5, 1.6)))
 TOUR_SPEED = 20.0
 
+
+@dataclass(frozen=True)
+class Step:
+    """One tour step: the case to plan (None: keep the plan shown), the chart, the camera
+    view and the caption."""
+
+    case: str | None
+    chart: str
+    view: tuple
+    title: str
+    text: str
+
+
 STEPS = (
-    (
+    Step(
         "C1",
-        "**C1 — arm rates as variables.** The solver shapes all seven joint-rate "
-        "profiles; the wheels follow eq. (4) and the base never turns.",
+        "joint_rates",
+        VIEWS[0],
+        "C1: arm rates as variables",
+        "The solver shapes all seven joint-rate profiles; the wheels follow eq. (4) and the "
+        "base never turns.",
     ),
-    (
+    Step(
         "C2",
-        "**C2 — wheel rates, pseudoinverse.** The wheels are the input; the arm takes "
-        "their momentum with the least joint motion (eq. 3).",
+        "torque",
+        VIEWS[1],
+        "C2: wheel rates, pseudoinverse",
+        "The wheels are the input; the arm takes their momentum with the least joint motion "
+        "(eq. 3). The torques stay inside the dashed limit.",
     ),
-    (
+    Step(
         "C3",
-        "**C3 — wheel rates, QR basic solution.** Only three joints move; the rest of "
-        "the arm rides along as one rigid link.",
+        "joint_rates",
+        VIEWS[2],
+        "C3: wheel rates, QR basic solution",
+        "Only three joints move; the rest of the arm rides along as one rigid link.",
+    ),
+    Step(
+        None,
+        "clearance",
+        VIEWS[0],
+        "Flyable",
+        "No part of the arm comes closer than the clearance to the chaser's body or the "
+        "target: the distances stay above the dashed margin.",
+    ),
+    Step(
+        None,
+        "attitude",
+        VIEWS[1],
+        "That is DMC",
+        "The base attitude stays fixed: the arm absorbs the momentum the wheels give it.",
     ),
 )
 
@@ -53,27 +96,76 @@ def fly_camera(client: viser.ClientHandle, view, seconds: float = 1.0) -> None:
         time.sleep(seconds / n)
 
 
-def run_tour(session: Session) -> None:
-    """Play the three cases in presentation mode (runs on its own thread)."""
-    ui = session.ui
-    ui.present.value = True
-    ui.playing.value = True
-    ui.speed.value = f"×{TOUR_SPEED:g}"
-    ui.loop.value = False
-    for i, (case, text) in enumerate(STEPS):
-        if session.closed:
-            return
-        session.show_caption(f"Step {i + 1} of {len(STEPS)}", text)
-        n = session.plans_shown
-        session.apply_scenario(PAPER_SCENARIO.with_(case=case))
-        if not session.wait_for_plan(n + 1, timeout=60):
-            session.show_caption("Tour stopped", "no plan arrived")
-            return
-        fly_camera(session.client, VIEWS[i % len(VIEWS)])
-        traj = session.traj
-        end = time.monotonic() + (traj.t[-1] / TOUR_SPEED if traj is not None else 5.0) + 1.0
-        while time.monotonic() < end and not session.closed:
-            time.sleep(0.1)
-    session.show_caption(
-        "Tour done", "The base attitude stayed fixed in all three cases: that is DMC."
-    )
+class Tour:
+    """The tour of one tab: a thread stepping through :data:`STEPS`, and its commands."""
+
+    def __init__(self, session: Session) -> None:
+        self.session = session
+        self.index = 0
+        self.paused = False
+        self._commands: queue.Queue[str] = queue.Queue()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def start(self) -> None:
+        self.thread.start()
+
+    @property
+    def running(self) -> bool:
+        return self.thread.is_alive()
+
+    def command(self, what: str) -> None:
+        """ "next", "back", "pause" (pause / resume) or "exit"."""
+        self._commands.put(what)
+
+    def _run(self) -> None:
+        s = self.session
+        i = 0
+        while 0 <= i < len(STEPS) and not s.closed:
+            self.index = i
+            step = STEPS[i]
+            s.show_caption(f"Step {i + 1} of {len(STEPS)}: {step.title}", step.text)
+            want = PAPER_SCENARIO.with_(case=step.case) if step.case else None
+            if (want is not None and s.scenario != want) or s.traj is None:
+                n = s.plans_shown
+                s.apply_scenario(want or PAPER_SCENARIO)
+                if not s.wait_for_plan(n + 1, timeout=60):
+                    s.show_caption("Tour stopped", "no plan arrived")
+                    return
+            s.show_tour_chart(step.chart)
+            s.restart_playback(TOUR_SPEED)
+            fly_camera(s.client, step.view)
+            traj = s.traj
+            seconds = (traj.t[-1] / TOUR_SPEED if traj is not None else 5.0) + 1.0
+            what = self._wait(seconds)
+            if what == "exit":
+                return
+            i = max(0, i - 1) if what == "back" else i + 1
+        if not s.closed and i >= len(STEPS):
+            s.show_caption("Tour done", "Back (←) replays a step; Escape leaves the presentation.")
+
+    def _wait(self, seconds: float) -> str:
+        """Wait out a step, obeying commands; returns "next", "back" or "exit"."""
+        s = self.session
+        left = seconds
+        end = time.monotonic() + left
+        while not s.closed:
+            try:
+                what = self._commands.get(timeout=0.1)
+            except queue.Empty:
+                if not self.paused and time.monotonic() >= end:
+                    return "next"
+                continue
+            if what == "pause":
+                self.paused = not self.paused
+                if self.paused:
+                    left = max(0.0, end - time.monotonic())
+                else:
+                    end = time.monotonic() + left
+                s.set_tour_paused(self.paused)
+                continue
+            if what in ("next", "back", "exit"):
+                if self.paused:
+                    self.paused = False
+                    s.set_tour_paused(False)
+                return what
+        return "exit"

@@ -221,15 +221,74 @@ def test_compare_three_cases(browser, dash):
     page.close()
 
 
-def test_presentation_mode_and_tour(browser, dash):
-    page, session = _open(browser, dash)
+def _presentation_metrics(page):
+    """Measured in the browser: the large chart's width, the smallest font of the visible text
+    in the presentation panel and of the chart's text, and the window width [px]."""
+    return page.evaluate(
+        """() => {
+          const cap = document.querySelector('.dmc-caption');
+          if (!cap) return null;
+          let panel = cap;  // the presentation panel: the caption's ancestor holding a chart
+          while (panel && !panel.querySelector('.js-plotly-plot')) panel = panel.parentElement;
+          const plot = panel.querySelector('.js-plotly-plot');
+          const visible = e => { const r = e.getBoundingClientRect();
+                                 return r.width > 0 && r.height > 0; };
+          const size = e => parseFloat(getComputedStyle(e).fontSize);
+          const texts = [...panel.querySelectorAll('p, h3, b, label, button, input')]
+            .filter(e => !e.closest('.js-plotly-plot') && visible(e)
+                         && (e.tagName === 'INPUT' || e.textContent.trim()));
+          const chart = [...plot.querySelectorAll('text')]
+            .filter(e => e.textContent.trim() && visible(e));
+          return {chart_width: plot.getBoundingClientRect().width,
+                  window_width: window.innerWidth,
+                  min_text: Math.min(...texts.map(size)), n_text: texts.length,
+                  min_chart_text: Math.min(...chart.map(size)), n_chart_text: chart.length,
+                  caption: cap.textContent};
+        }"""
+    )
+
+
+def test_presentation_layout_on_a_projector_and_the_tour_keys(browser, dash):
+    """At 1280 x 720: one chart over half the screen, body text >= 18 px, chart text >= 16 px,
+    the controls minimized; the tour moves the chart and caption, and the arrow keys, Space
+    and Escape step, pause and leave it."""
+    before = set(dash.sessions)
+    page = browser.new_page(viewport={"width": 1280, "height": 720})
+    page.goto(dash.url)
+    page.get_by_text("Solved C2").first.wait_for(timeout=60_000)
+    _wait(lambda: set(dash.sessions) - before, what="the session")
+    (cid,) = set(dash.sessions) - before
+    session = dash.sessions[cid]
     page.get_by_text("Presentation", exact=True).first.click()
     page.get_by_role("button", name="Guided tour: C1, then C2, then C3").click()
-    page.get_by_text("Step 1 of 3").first.wait_for(timeout=30_000)
+    page.get_by_text("Step 1 of 5").first.wait_for(timeout=30_000)
     _wait(lambda: session.result["scenario"]["case"] == "C1", what="the tour's C1 plan")
+    _wait(lambda: session.presentation.chart == "joint_rates", what="the tour's chart")
     assert session.ui.present.value and not session.scene.gizmo.visible
     time.sleep(2)
+    m = _presentation_metrics(page)
+    assert m is not None, "no presentation panel"
+    assert m["chart_width"] >= 0.5 * m["window_width"], m
+    assert m["n_text"] >= 3 and m["min_text"] >= 18, m
+    assert m["n_chart_text"] >= 10 and m["min_chart_text"] >= 16, m
+    assert "Step 1 of 5" in m["caption"]
     _shot(page, "06_presentation")
+    # the control panel is behind one button: its inputs are not on screen
+    assert not page.get_by_text("grasp z").first.is_visible()
+    page.keyboard.press("Space")  # pause
+    _wait(lambda: session.tour.paused, what="the pause")
+    assert not session.ui.playing.value
+    page.keyboard.press("ArrowRight")  # next step: C2 and the torque chart
+    page.get_by_text("Step 2 of 5").first.wait_for(timeout=30_000)
+    _wait(lambda: session.result["scenario"]["case"] == "C2", timeout=90, what="C2 plan")
+    _wait(lambda: session.presentation.chart == "torque", what="the torque chart")
+    page.keyboard.press("ArrowLeft")  # back to step 1
+    page.get_by_text("Step 1 of 5").first.wait_for(timeout=30_000)
+    page.keyboard.press("Escape")  # leave the presentation
+    _wait(lambda: session.presentation is None, what="leaving the presentation")
+    _wait(lambda: not session.tour.running, what="the tour to stop")
+    assert not session.ui.present.value
+    page.get_by_text("grasp z").first.wait_for(state="visible", timeout=10_000)
     page.close()
 
 

@@ -6,6 +6,7 @@ the network cut off, and must draw and move."""
 
 from __future__ import annotations
 
+import base64
 import csv
 import json
 import re
@@ -36,6 +37,13 @@ def _data(page_html: str) -> dict:
     m = DATA.search(page_html)
     assert m, "no data block in the page"
     return json.loads(m.group(1).replace("<\\/", "</"))
+
+
+def _values(v) -> np.ndarray:
+    """A plotly JSON array: a list, or plotly's typed-array form {"dtype", "bdata"}."""
+    if isinstance(v, dict):
+        return np.frombuffer(base64.b64decode(v["bdata"]), dtype=np.dtype(v["dtype"]))
+    return np.asarray(v, dtype=float)
 
 
 def _rows(path: Path) -> list[dict[str, float]]:
@@ -91,9 +99,13 @@ def test_drawn_poses_equal_the_csv(replay):
         )
     # the charts plot the CSV's torques and joint rates
     tq = data["charts"]["torque"]["figure"]["data"]
-    np.testing.assert_allclose(tq[1]["y"], [r["rw_tau2"] for r in rows], atol=1e-12)
+    assert [d["name"] for d in tq[:3]] == ["wheel x", "wheel y", "wheel z"]
+    np.testing.assert_allclose(_values(tq[1]["y"]), [r["rw_tau2"] for r in rows], atol=1e-12)
     jr = data["charts"]["joint_rates"]["figure"]["data"]
-    np.testing.assert_allclose(jr[3]["y"], [np.degrees(r["arm_dq4"]) for r in rows], atol=1e-9)
+    assert jr[3]["name"] == "φ̇4"
+    np.testing.assert_allclose(
+        _values(jr[3]["y"]), [np.degrees(r["arm_dq4"]) for r in rows], atol=1e-9
+    )
 
 
 def _run(args: list[str], capsys) -> tuple[int, str]:

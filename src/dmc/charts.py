@@ -41,6 +41,10 @@ def _layout(fig: go.Figure, title: str, height: int) -> go.Figure:
     return fig
 
 
+_LINE_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#17becf")
+_DASHES = ("solid", "dash", "dot", "dashdot")
+
+
 def _per_axis(
     plans: Plans,
     title: str,
@@ -50,8 +54,13 @@ def _per_axis(
     band=None,
     names=_AXES,
     height=520,
+    overlay: bool = False,
 ) -> go.Figure:
-    """One subplot per column of ``values(trajectory)`` (N, len(names)), plans overlaid."""
+    """One subplot per column of ``values(trajectory)`` (N, len(names)), plans overlaid; with
+    ``overlay`` every column on the same axes (one colour per column, one dash per plan):
+    the layout for a slide or a projector."""
+    if overlay:
+        return _overlaid(plans, title, values, unit, targets, band, names)
     n = len(names)
     fig = make_subplots(
         rows=n, cols=1, shared_xaxes=True, vertical_spacing=0.04 if n <= 3 else 0.015
@@ -97,30 +106,67 @@ def _per_axis(
     return _layout(fig, title, height)
 
 
-def end_effector_position(plans: Plans, scenario: Scenario) -> go.Figure:
-    """Figs. 3-5: r_h(t) per axis, with the target marked at t_f."""
+def _overlaid(plans: Plans, title, values, unit, targets, band, names) -> go.Figure:
+    fig = go.Figure()
+    several = len(plans) > 1
+    for i, (label, tr) in enumerate(plans.items()):
+        data = values(tr)
+        for k, name in enumerate(names):
+            fig.add_trace(
+                go.Scatter(
+                    x=tr.t,
+                    y=data[:, k],
+                    name=f"{label} {name}" if several else name,
+                    line={"color": _LINE_COLORS[k % 7], "width": 3, "dash": _DASHES[i % 4]},
+                )
+            )
+    if targets is not None:
+        t_f = max(tr.t[-1] for tr in plans.values())
+        fig.add_trace(
+            go.Scatter(
+                x=[t_f] * len(names),
+                y=list(targets),
+                mode="markers",
+                name="required at t_f",
+                marker={"symbol": "x", "size": 13, "color": "black"},
+            )
+        )
+    if band is not None:
+        for sgn in (-1, 1):
+            fig.add_hline(y=sgn * band, line={"dash": "dash", "color": "#888"})
+    fig.update_yaxes(title_text=unit)
+    fig.update_xaxes(title_text="t [s]")
+    return _layout(fig, title, 420)
+
+
+def end_effector_position(plans: Plans, scenario: Scenario, overlay: bool = False) -> go.Figure:
+    """Figs. 3-5: r_h(t) per axis, with the target marked at t_f (``overlay``: one axes)."""
     return _per_axis(
         plans,
         "End-effector position r_h (figs. 3-5)",
         lambda tr: tr.ee_pos,
         "m",
         targets=scenario.target,
+        overlay=overlay,
     )
 
 
-def end_effector_velocity(plans: Plans, scenario: Scenario) -> go.Figure:
-    """Figs. 6-8: v_h(t) per axis, with the required final velocity marked."""
+def end_effector_velocity(plans: Plans, scenario: Scenario, overlay: bool = False) -> go.Figure:
+    """Figs. 6-8: v_h(t) per axis, with the required final velocity marked (``overlay``: one
+    axes)."""
     return _per_axis(
         plans,
         "End-effector velocity v_h (figs. 6-8)",
         lambda tr: tr.ee_vel,
         "m/s",
         targets=scenario.v_final,
+        overlay=overlay,
     )
 
 
-def wheel_torques(plans: Plans, scenario: Scenario) -> go.Figure:
-    """Figs. 9-11: τ_r(t) of eq. (10) per wheel, with the ±τ_max band."""
+def wheel_torques(plans: Plans, scenario: Scenario, overlay: bool = False) -> go.Figure:
+    """Figs. 9-11: τ_r(t) of eq. (10) per wheel, with the ±τ_max band (``overlay``: one
+    axes)."""
     return _per_axis(
         plans,
         "Reaction-wheel torques τ_r (figs. 9-11)",
@@ -128,11 +174,12 @@ def wheel_torques(plans: Plans, scenario: Scenario) -> go.Figure:
         "N m",
         band=scenario.tau_max,
         names=("wheel x", "wheel y", "wheel z"),
+        overlay=overlay,
     )
 
 
-def joint_rates(plans: Plans) -> go.Figure:
-    """Figs. 12-18: φ̇_m1 ... φ̇_m7 [deg/s]."""
+def joint_rates(plans: Plans, overlay: bool = False) -> go.Figure:
+    """Figs. 12-18: φ̇_m1 ... φ̇_m7 [deg/s] (``overlay``: one axes)."""
     return _per_axis(
         plans,
         "Arm joint rates φ̇_m (figs. 12-18)",
@@ -140,6 +187,7 @@ def joint_rates(plans: Plans) -> go.Figure:
         "deg/s",
         names=tuple(f"φ̇{k}" for k in range(1, 8)),
         height=900,
+        overlay=overlay,
     )
 
 

@@ -2,8 +2,8 @@
 
 The file is self-contained (plotly.js, the meshes and the poses are inside; no server, no
 network): the chaser's base, arm links and wheels, the target, the end-effector path, a play
-button and a time slider, and the wheel-torque and joint-rate charts with a cursor that
-follows the slider.
+button and a time slider, and the wheel-torque and joint-rate charts (``dmc.charts``, one
+axes each) with a cursor that follows the slider.
 
 Poses are computed here, once, by the library's forward kinematics from the CSV's columns
 (base pose, arm and wheel angles) and stored per body and sample in a JSON block of the page
@@ -30,6 +30,7 @@ import plotly.graph_objects as go
 import plotly.offline
 import trimesh
 
+from dmc.charts import joint_rates, wheel_torques
 from dmc.errors import InputError, TrajectoryFileError
 from dmc.export import scenario_from_sidecar
 from dmc.geometry import primitive_trimesh
@@ -107,35 +108,16 @@ def _target_frames(traj: Trajectory, scenario: Scenario) -> tuple[np.ndarray, np
     return np.broadcast_to(R, (traj.n, 3, 3)), np.broadcast_to(p, (traj.n, 3))
 
 
-def _chart(
-    title: str, t: np.ndarray, Y: np.ndarray, names: list[str], unit: str, band: float | None = None
-) -> dict[str, Any]:
-    """One chart, every column of Y (N, k) a line on the same axes (readable on a slide),
-    the ±band limit dashed, and a vertical time cursor (the last shape)."""
-    palette = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#17becf"]
-    fig = go.Figure()
-    for k, name in enumerate(names):
-        fig.add_scatter(
-            x=t.tolist(), y=Y[:, k].tolist(), name=name, line={"color": palette[k % 7], "width": 3}
-        )
-    shapes: list[dict[str, Any]] = []
-    if band is not None:
-        for y in (band, -band):
-            shapes.append({"type": "line", "xref": "paper", "x0": 0, "x1": 1, "y0": y, "y1": y,
-                           "line": {"color": "#666", "dash": "dash"}})  # fmt: skip
-    shapes.append({"type": "line", "xref": "x", "yref": "paper", "x0": 0, "x1": 0, "y0": 0,
-                   "y1": 1, "line": {"color": "#222", "width": 2, "dash": "dot"}})  # fmt: skip
-    fig.update_layout(
-        title={"text": title, "x": 0.01},
-        xaxis={"title": "t [s]"},
-        yaxis={"title": unit},
-        shapes=shapes,
-        template="plotly_white",
-        margin={"l": 70, "r": 20, "t": 50, "b": 50},
-        legend={"orientation": "h", "y": 1.0, "x": 1, "xanchor": "right", "yanchor": "bottom"},
-        font={"size": 16},
-    )
-    return {"figure": json.loads(fig.to_json()), "cursor": len(shapes) - 1}
+def _with_cursor(fig: go.Figure) -> dict[str, Any]:
+    """A library chart (one axes, readable on a slide) as plotly JSON, with a vertical time
+    cursor as its last shape."""
+    fig.add_shape(
+        type="line", xref="x", yref="paper", x0=0, x1=0, y0=0, y1=1,
+        line={"color": "#222", "width": 2, "dash": "dot"},
+    )  # fmt: skip
+    fig.update_layout(height=None, autosize=True, font={"size": 16}, title={"font": {"size": 20}})
+    spec = json.loads(fig.to_json())
+    return {"figure": spec, "cursor": len(spec["layout"]["shapes"]) - 1}
 
 
 def replay_data(model: ChaserModel, traj: Trajectory, scenario: Scenario) -> dict[str, Any]:
@@ -156,6 +138,7 @@ def replay_data(model: ChaserModel, traj: Trajectory, scenario: Scenario) -> dic
         bodies.append(_mesh_entry(name, color, m, poses.R[:, b], poses.p[:, b]))
     tm = _concat([primitive_trimesh(p) for p in scenario.target_body.primitives])
     R_t, p_t = _target_frames(traj, scenario)
+    plans = {scenario.case: traj}
     return {
         "format": "dmc-replay/1",
         "case": scenario.case,
@@ -165,21 +148,8 @@ def replay_data(model: ChaserModel, traj: Trajectory, scenario: Scenario) -> dic
         "ee_path": _r(traj.ee_pos),
         "grasp": _r(np.asarray(scenario.target, dtype=float)),
         "charts": {
-            "torque": _chart(
-                "Reaction-wheel torques τ_r",
-                traj.t,
-                traj.tau_rw,
-                ["wheel x", "wheel y", "wheel z"],
-                "N m",
-                band=scenario.tau_max,
-            ),
-            "joint_rates": _chart(
-                "Arm joint rates φ̇_m",
-                traj.t,
-                np.degrees(traj.dq_arm),
-                [f"φ̇{k}" for k in range(1, 8)],
-                "deg/s",
-            ),
+            "torque": _with_cursor(wheel_torques(plans, scenario, overlay=True)),
+            "joint_rates": _with_cursor(joint_rates(plans, overlay=True)),
         },
     }
 
