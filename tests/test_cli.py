@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from dmc.trajectory import COLUMNS
@@ -101,3 +102,41 @@ def test_clearance_option_and_collision_refusals(tmp_path):
     assert not (tmp_path / "x.csv").exists()
     r = run("plan", "--clearance", "0.7", "--out", str(tmp_path / "y.csv"))
     assert r.returncode == 2 and "--clearance" in r.stderr and "[0.0, 0.5]" in r.stderr
+
+
+def test_every_number_python_writes_is_read_as_a_number():
+    """Scripts write numbers with ``repr``: negative exponent notation must not be taken for an
+    option (argparse's own rule misses "-1e-4"). Random values over 30 decades, all options."""
+    from dmc.cli import _parser
+
+    rng = np.random.default_rng(7)
+    values = [-1e-4, -2.5e-07, -1.5e20, -0.0, 3e-9, -5.0, float("-inf")]
+    values += [float(x) for x in -(10.0 ** rng.uniform(-15, 15, 40))]
+    p = _parser()
+    for i in range(0, len(values) - 2, 3):
+        v = values[i : i + 3]
+        a = p.parse_args(["plan", "--vfinal", *map(repr, v), "--target", *map(repr, v)])
+        assert list(a.vfinal) == v and list(a.target) == v
+    a = p.parse_args(["plan", "--tau-max", repr(-1e-4), "--tf", "-1E+2", "--clearance", "-.5e-3"])
+    assert (a.tau_max, a.tf, a.clearance) == (-1e-4, -100.0, -5e-4)
+    q = [repr(float(x)) for x in -(10.0 ** rng.uniform(-6, 1, 7))]
+    assert p.parse_args(["plan", "--q0-deg", *q]).q0_deg == [float(x) for x in q]
+    with pytest.raises(SystemExit):  # an unknown option is still an error
+        p.parse_args(["plan", "-x"])
+
+
+def test_negative_exponent_on_the_command_line(tmp_path):
+    r = run(
+        "plan",
+        "--case",
+        "C1",
+        "--vfinal",
+        "0.001",
+        "0.002",
+        "-1e-4",
+        "--out",
+        str(tmp_path / "n.csv"),
+    )
+    assert r.returncode == 0, r.stderr
+    side = json.loads((tmp_path / "n.json").read_text())
+    assert side["scenario"]["v_final"] == [0.001, 0.002, -1e-4]

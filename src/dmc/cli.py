@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 from pathlib import Path
 from typing import NoReturn
@@ -32,7 +33,16 @@ _FIELD_OPTION = {
 }
 
 
+#: every number Python's ``repr`` writes, negative exponent notation included ("-1e-4"):
+#: argparse's own pattern for "a negative number, not an option" misses exponents
+_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|nan|infinity)$", re.I)
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_NUMBER
+
     def error(self, message: str) -> NoReturn:  # exit 2 with the option named, as argparse does
         self.print_usage(sys.stderr)
         print(f"dmc: error: {message}", file=sys.stderr)
