@@ -1,4 +1,5 @@
-"""Command line: ``dmc plan``, ``dmc reproduce`` and ``dmc replay`` (see ../shared/contract.md).
+"""Command line: ``dmc plan``, ``dmc sweep``, ``dmc reproduce`` and ``dmc replay``
+(see ../shared/contract.md).
 
 Exit codes: 0 success (last stdout line is one JSON object), 2 bad input (names the option and
 its allowed range), 3 no feasible plan (says which constraint and by how much).
@@ -125,6 +126,24 @@ def _parser() -> argparse.ArgumentParser:
     )
     rp = sub.add_parser("reproduce", help="rerun the paper's section 5 and write an HTML report")
     rp.add_argument("--out", default="reproduce", metavar="DIR", help="output folder")
+    sw = sub.add_parser("sweep", help="solve a grid of scenarios on a Dask cluster -> Parquet")
+    sw.add_argument("spec", metavar="SPEC.json", help='{"base": {...}, "grid": {FIELD: [...]}}')
+    sw.add_argument("--out", default="sweep.parquet", metavar="RESULTS.parquet")
+    sw.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="an existing Dask scheduler (tcp://host:port); default: a local cluster",
+    )
+    sw.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="local worker processes (default: cores)",
+    )
+    sw.add_argument("--batch", type=int, default=None, metavar="ROWS", help="rows per task")
+    sw.add_argument("--html", default=None, metavar="MAP.html", help="also write the maps")
     rr = sub.add_parser(
         "replay", help="write one self-contained HTML file that plays a plan (no server needed)"
     )
@@ -213,6 +232,41 @@ def _cmd_reproduce(a: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(a: argparse.Namespace) -> int:
+    from dmc.sweep import SweepSpec, run_sweep
+
+    out = Path(a.out)
+    if out.suffix != ".parquet":
+        raise InputError("--out", f"{a.out!r} must end in .parquet")
+    if a.workers is not None and a.workers < 1:
+        raise InputError("--workers", f"must be at least 1, got {a.workers}")
+    if a.batch is not None and a.batch < 1:
+        raise InputError("--batch", f"must be at least 1, got {a.batch}")
+    spec = SweepSpec.from_file(a.spec)
+    summary = run_sweep(spec, out, scheduler=a.scheduler, workers=a.workers, batch=a.batch)
+    result = {
+        "rows": summary.rows,
+        "solved": summary.solved,
+        "infeasible": summary.infeasible,
+        "errors": summary.errors,
+        "ran": summary.ran,
+        "wall_s": round(summary.wall_s, 3),
+        "plans_per_s": round(summary.plans_per_s, 3),
+        "workers": summary.workers,
+        "parquet": str(out),
+    }
+    if a.html:
+        from dmc.sweep.maps import write_maps
+
+        result["html"] = str(write_maps(out, a.html))
+    print(
+        f"swept {summary.rows} rows ({summary.ran} solved now): {summary.solved} solved, "
+        f"{summary.infeasible} infeasible, {summary.errors} errors -> {out}"
+    )
+    print(json.dumps(result))
+    return 0
+
+
 def _cmd_replay(a: argparse.Namespace) -> int:
     from dmc.replay import write_replay
 
@@ -233,6 +287,8 @@ def main(argv: list[str] | None = None) -> int:
             return _cmd_plan(args)
         if args.command == "replay":
             return _cmd_replay(args)
+        if args.command == "sweep":
+            return _cmd_sweep(args)
         return _cmd_reproduce(args)
     except InputError as exc:
         field = exc.field
