@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import errno
+import os
 import socket
 import sys
 import threading
@@ -15,9 +16,9 @@ from typing import Any
 
 import viser
 
+from app.pool import SolverPool
 from app.session import Session
 from app.tour import HOME_VIEW
-from app.worker import SolveWorker
 from dmc import PAPER_SCENARIO, ChaserModel
 
 
@@ -45,16 +46,20 @@ class Dashboard:
 
     Args:
         host, port: where to listen (port 0 picks a free one; a taken port is an error).
+        workers: solver processes shared by every tab (default: the number of cores).
     """
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 8080) -> None:
+    def __init__(
+        self, host: str = "127.0.0.1", port: int = 8080, workers: int | None = None
+    ) -> None:
         _check_port(host, port)
         self.model = ChaserModel.from_urdf()
+        self.pool = SolverPool(workers or os.cpu_count() or 1)
         self.sessions: dict[int, Session] = {}
         self._default: dict[str, Any] | None = None
         self._pending_default: dict[str, Any] = {}
         self._default_ready = threading.Event()
-        self._prewarm = SolveWorker(self._on_prewarm)
+        self._prewarm = self.pool.channel(self._on_prewarm)
         self._prewarm.submit("solve", PAPER_SCENARIO.to_dict())
         self.server = viser.ViserServer(host=host, port=port, label="dmc", verbose=False)
         if port != 0 and self.server.get_port() != port:
@@ -105,18 +110,29 @@ class Dashboard:
         self.sessions.clear()
         self._prewarm.close()
         self.server.stop()
+        self.pool.close()
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="dmc-dashboard", description=__doc__.splitlines()[0])
     ap.add_argument("--host", default="127.0.0.1", help="interface to listen on (default loopback)")
     ap.add_argument("--port", type=int, default=8080, help="TCP port (default 8080)")
+    ap.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="solver processes shared by all tabs (default: the number of cores)",
+    )
     a = ap.parse_args(argv)
+    if a.workers is not None and a.workers < 1:
+        print(f"dmc-dashboard: error: --workers {a.workers} must be at least 1", file=sys.stderr)
+        return 2
     if not 0 <= a.port <= 65535:
         print(f"dmc-dashboard: error: --port {a.port} is outside 0..65535", file=sys.stderr)
         return 2
     try:
-        dash = Dashboard(a.host, a.port)
+        dash = Dashboard(a.host, a.port, a.workers)
     except PortInUseError as exc:
         print(f"dmc-dashboard: error: {exc}", file=sys.stderr)
         return 2

@@ -27,7 +27,6 @@ from app.panels import (
 from app.presentation import STYLE, Presentation
 from app.scene import ChaserScene
 from app.tour import HOME_VIEW, Tour
-from app.worker import SolveWorker
 from dmc import PAPER_SCENARIO, InputError, Scenario, Trajectory
 from dmc.export import initial_guess_from_sidecar, scenario_from_sidecar
 from dmc.planner.scenario import CASE_DESCRIPTIONS
@@ -91,7 +90,7 @@ class Session:
         self.scene.set_target(np.array(self.scenario.target))
         self.scene.gizmo.on_update(self._on_gizmo)
         self._set_camera_default()
-        self.worker = SolveWorker(self._on_worker)
+        self.worker = dash.pool.channel(self._on_worker)  # the shared solver pool
         default = dash.default_plan(timeout=0.0)
         if default is not None:
             self._show_plan(default, from_input=False)

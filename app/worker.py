@@ -1,16 +1,13 @@
-"""Solves run in a separate process, one per browser tab.
+"""The solver process (``_serve``): requests come down a pipe, progress and results go back.
 
-The page never waits on a solve: requests go down a pipe, progress and results come back on a
-reader thread. The newest request wins: the worker skips queued requests that are already
-stale and its progress callback stops a solve as soon as a newer request (or a cancel) arrives.
-A worker that dies, or does not stop when asked, is killed and replaced; the owner is told.
+The page never waits on a solve: the pool (``app.pool``) sends one request at a time and reads
+the answers on a reader thread. The newest request wins: the process skips requests that are
+already stale and its progress callback stops a solve as soon as the shared ``latest`` value
+no longer holds its id. :class:`SolveWorker` is a private process (a pool of one).
 """
 
 from __future__ import annotations
 
-import itertools
-import multiprocessing as mp
-import threading
 import time
 import traceback
 from collections.abc import Callable
@@ -169,7 +166,8 @@ def _serve(conn: Connection, latest: Any) -> None:  # runs in the child process
 
 
 class SolveWorker:
-    """A solver process for one owner (a browser tab).
+    """A private solver process (a pool of one, ``app.pool``): for the dashboard's start-up
+    solve and for tests. Same interface as a tab's :class:`~app.pool.PoolChannel`.
 
     Args:
         on_message: called on a background thread with every message from the worker
@@ -178,109 +176,32 @@ class SolveWorker:
             ``{"type": "restarted", "reason": ...}`` after a replacement.
     """
 
-    _ids = itertools.count(1)
-
     def __init__(self, on_message: Callable[[Message], None]) -> None:
-        self._on_message = on_message
-        self._ctx = mp.get_context("spawn")
-        self._latest = self._ctx.Value("q", 0)
-        self._lock = threading.Lock()
-        self._closed = False
-        self._busy_since: float | None = None
-        self.ready = threading.Event()
-        self.restarts = 0
-        self._start()
+        from app.pool import SolverPool
 
-    # -- process management -------------------------------------------------------------
-    def _start(self) -> None:
-        parent, child = self._ctx.Pipe()
-        self._conn = parent
-        self.ready.clear()
-        self._proc = self._ctx.Process(target=_serve, args=(child, self._latest), daemon=True)
-        self._proc.start()
-        child.close()
-        threading.Thread(target=self._read, args=(parent, self._proc), daemon=True).start()
-
-    def _read(self, conn: Connection, proc: Any) -> None:
-        while True:
-            try:
-                msg = conn.recv()
-            except (EOFError, OSError):
-                break
-            if msg.get("type") == "ready":
-                self.ready.set()
-                continue
-            if msg.get("type") in (
-                "done",
-                "compared",
-                "infeasible",
-                "invalid",
-                "error",
-                "cancelled",
-            ):
-                self._busy_since = None
-            self._on_message(msg)
-        with self._lock:
-            if self._closed or proc is not self._proc:
-                return
-            code = proc.exitcode
-            self._replace(f"the solver process exited (code {code})")
-
-    def _replace(self, reason: str) -> None:
-        """Kill the current process (if alive) and start a fresh one. Caller holds the lock."""
-        old = self._proc
-        if old.is_alive():
-            old.kill()
-        old.join(timeout=2)
-        self.restarts += 1
-        self._busy_since = None
-        self._start()
-        self._on_message({"type": "restarted", "reason": reason})
+        self._pool = SolverPool(1)
+        self._channel = self._pool.channel(on_message)
+        self.ready = self._pool.ready
 
     @property
     def pid(self) -> int | None:
-        return self._proc.pid
+        return self._pool.pids[0]
 
-    # -- requests -----------------------------------------------------------------------
+    @property
+    def restarts(self) -> int:
+        return self._pool.restarts
+
     def submit(self, kind: str, scenario: dict, warm: list | None = None) -> int:
         """Queue a ``solve`` or ``compare`` request; returns its id. Older requests go stale."""
-        rid = next(self._ids)
-        with self._lock:
-            self._latest.value = rid
-            self._busy_since = time.monotonic()
-            try:
-                self._conn.send({"type": kind, "id": rid, "scenario": scenario, "warm": warm})
-            except (BrokenPipeError, OSError):
-                self._replace("the solver process was gone")
-                self._latest.value = rid
-                self._conn.send({"type": kind, "id": rid, "scenario": scenario, "warm": warm})
-        return rid
+        return self._channel.submit(kind, scenario, warm)
 
     def cancel(self) -> None:
         """Stop the running solve; kill the worker if it does not stop in time."""
-        with self._lock:
-            self._latest.value = -1
-            since = self._busy_since
-        if since is not None:
-            threading.Thread(target=self._kill_if_stuck, args=(since,), daemon=True).start()
-
-    def _kill_if_stuck(self, since: float) -> None:
-        time.sleep(KILL_AFTER_S)
-        with self._lock:
-            if not self._closed and self._busy_since == since:
-                self._replace("the solve did not stop when cancelled")
+        self._channel.cancel()
 
     def crash_for_test(self) -> None:
-        with self._lock:
-            self._conn.send({"type": "crash"})
+        self._channel.crash_for_test()
 
     def close(self) -> None:
-        with self._lock:
-            self._closed = True
-            try:
-                self._conn.send({"type": "stop"})
-            except (BrokenPipeError, OSError):
-                pass
-            self._proc.join(timeout=1)
-            if self._proc.is_alive():
-                self._proc.kill()
+        self._channel.close()
+        self._pool.close()

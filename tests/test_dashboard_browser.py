@@ -165,7 +165,7 @@ def test_infeasible_target_keeps_last_good_plan(browser, dash):
 def test_two_tabs_are_independent(browser, dash):
     page1, s1 = _open(browser, dash)
     page2, s2 = _open(browser, dash)
-    assert s1 is not s2 and s1.worker.pid != s2.worker.pid
+    assert s1 is not s2 and s1.worker is not s2.worker  # own lines to the shared pool
     page2.get_by_role("combobox", name="Case").click()
     page2.get_by_role("option", name="C3").click()
     _wait(lambda: s2.result["scenario"]["case"] == "C3", what="tab 2's C3 plan")

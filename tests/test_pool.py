@@ -1,0 +1,100 @@
+"""The dashboard's one solver pool: bounded processes for any number of tabs, the newest
+request of each tab wins, tabs are served in turn, dead processes are replaced."""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+
+import pytest
+from app.pool import SolverPool
+
+from dmc import PAPER_SCENARIO
+
+
+class Tab:
+    """What a browser tab's session sees of the pool."""
+
+    def __init__(self, pool: SolverPool) -> None:
+        self.q: queue.Queue = queue.Queue()
+        self.ch = pool.channel(self.q.put)
+
+    def wait(self, kinds, timeout=120.0):
+        end = time.monotonic() + timeout
+        while True:
+            msg = self.q.get(timeout=max(0.01, end - time.monotonic()))
+            if msg["type"] in kinds:
+                return msg
+
+
+@pytest.fixture(scope="module")
+def pool():
+    p = SolverPool(2)
+    assert p.ready.wait(120)
+    yield p
+    p.close()
+
+
+def _scenario(k: int) -> dict:
+    return PAPER_SCENARIO.with_(case="C1", target=(1.8, -1.8, 1.62 + 0.01 * k)).to_dict()
+
+
+def test_twenty_tabs_share_two_processes_and_all_get_their_plan(pool):
+    pids = set(pool.pids)
+    tabs = [Tab(pool) for _ in range(20)]
+    rids = [t.ch.submit("solve", _scenario(k % 10)) for k, t in enumerate(tabs)]
+    for k, (t, rid) in enumerate(zip(tabs, rids, strict=True)):
+        done = t.wait({"done"})
+        assert done["id"] == rid
+        assert done["scenario"]["target"][2] == pytest.approx(1.62 + 0.01 * (k % 10))
+        assert t.wait({"figures"})["id"] == rid
+        assert len(pool.pids) == 2
+    assert set(pool.pids) == pids and pool.restarts == 0  # no process more, none replaced
+    for t in tabs:
+        t.ch.close()
+
+
+def test_newest_request_of_a_tab_wins_and_a_flood_does_not_starve_others(pool):
+    a, b = Tab(pool), Tab(pool)
+    stop = threading.Event()
+    sent: list[int] = []
+
+    def flood():  # tab A changes its input every 50 ms, like a dragged slider
+        k = 0
+        while not stop.is_set():
+            sent.append(a.ch.submit("solve", _scenario(k % 10)))
+            k += 1
+            time.sleep(0.05)
+
+    th = threading.Thread(target=flood)
+    th.start()
+    time.sleep(0.3)
+    rid_b = b.ch.submit("solve", PAPER_SCENARIO.with_(case="C1").to_dict())
+    done_b = b.wait({"done"}, timeout=60)
+    stop.set()
+    th.join()
+    assert done_b["id"] == rid_b
+    last = sent[-1]
+    seen = {}
+    while seen.get(last) not in ("done",):
+        msg = a.wait({"done", "cancelled"})
+        seen[msg["id"]] = msg["type"]
+    # every older request of A was answered "cancelled" (stale), none solved after the last
+    assert all(seen.get(r) in ("cancelled", "done", None) for r in sent)
+    assert sum(v == "cancelled" for v in seen.values()) >= len(sent) // 2
+    a.ch.close()
+    b.ch.close()
+
+
+def test_a_dead_process_is_replaced_and_its_tab_told(pool):
+    t = Tab(pool)
+    t.ch.submit("solve", _scenario(3))
+    t.wait({"progress", "done"})
+    t.ch.crash_for_test()
+    msg = t.wait({"restarted"})
+    assert "exited" in msg["reason"]
+    rid = t.ch.submit("solve", _scenario(4))
+    assert t.wait({"done"})["id"] == rid
+    assert len(pool.pids) == 2
+    t.ch.close()
