@@ -27,7 +27,9 @@ from typing import Any
 from app.worker import KILL_AFTER_S, Message, _serve
 
 #: messages after which a process is free again (``done`` is followed by ``figures``)
-FINAL = frozenset({"figures", "compared", "infeasible", "invalid", "error", "cancelled"})
+FINAL = frozenset(
+    {"figures", "compared", "sweep_rows", "infeasible", "invalid", "error", "cancelled"}
+)
 
 
 class _Slot:

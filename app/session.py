@@ -26,6 +26,7 @@ from app.panels import (
 )
 from app.presentation import STYLE, Presentation
 from app.scene import ChaserScene
+from app.sweep_panel import SweepPanel
 from app.tour import HOME_VIEW, Tour
 from dmc import PAPER_SCENARIO, InputError, Scenario, Trajectory
 from dmc.export import initial_guess_from_sidecar, scenario_from_sidecar
@@ -85,6 +86,7 @@ class Session:
         )
         self.scene = ChaserScene(client, self.model)
         self.ui = Panels(client.gui, self.scenario)
+        self.sweep = SweepPanel(client.gui, self)
         self._figs = {key: placeholder(title) for key, title in CHART_TITLES.items()}
         self._wire()
         self.scene.set_target(np.array(self.scenario.target))
@@ -521,3 +523,4 @@ class Session:
         self.closed = True
         self._debounce.cancel()
         self.worker.close()
+        self.sweep.close()

@@ -39,6 +39,7 @@ def _serve(conn: Connection, latest: Any) -> None:  # runs in the child process
     from dmc.collision import clearance_by, collision_model, trajectory_distances
     from dmc.export import sidecar
     from dmc.rollout import without_wheels
+    from dmc.sweep.rows import solve_batch
 
     model = ChaserModel.from_urdf()
     plan(model, PAPER_SCENARIO)  # load the compiled kernels before the first request
@@ -115,7 +116,9 @@ def _serve(conn: Connection, latest: Any) -> None:  # runs in the child process
             import os
 
             os._exit(17)
-        if kind not in ("solve", "compare"):
+        if kind == "hang":  # test hook: a solve stuck where it never checks for a stop
+            time.sleep(3600)
+        if kind not in ("solve", "compare", "sweep"):
             continue
         if latest.value != rid:
             conn.send({"type": "cancelled", "id": rid, "stale": True})
@@ -123,6 +126,10 @@ def _serve(conn: Connection, latest: Any) -> None:  # runs in the child process
         try:
             if kind == "solve":
                 conn.send(solve_one(rid, msg["scenario"], msg.get("warm"), True))
+            elif kind == "sweep":  # a line of a dashboard sweep (dmc.sweep.rows)
+                job = msg["scenario"]
+                records = solve_batch(job["spec"], job["digest"], list(job["rows"]))
+                conn.send({"type": "sweep_rows", "id": rid, "records": records})
             else:
                 rows = {}
                 for case in ("C1", "C2", "C3"):

@@ -16,6 +16,7 @@ import pytest
 from app.browser import CHROMIUM as CHROMIUM_PATH
 from app.browser import CHROMIUM_ARGS, set_number
 
+from dmc import PAPER_SCENARIO
 from dmc.trajectory import COLUMNS, parse_trajectory_csv
 
 playwright = pytest.importorskip("playwright.sync_api")
@@ -354,4 +355,38 @@ def test_clearance_chart_and_links_tinted_on_contact(browser, dash, tmp_path):
     _wait(lambda: tuple(link4.color) == COLORS["contact"], what="link4 tinted red")
     assert session._figs["clearance"].fig.get("data")  # the chart arrived with the plan
     _shot(page, "08_contact_tint")
+    page.close()
+
+
+def test_sweep_panel_fills_a_map_on_the_pool_and_loads_a_cell(browser, dash):
+    page, session = _open(browser, dash)
+    session.apply_scenario(PAPER_SCENARIO.with_(case="C1"))
+    _wait(lambda: session.result["scenario"]["case"] == "C1", what="the C1 plan")
+    sw = session.sweep
+    sw.inputs["x"]["num"].value = 2
+    sw.inputs["y"]["num"].value = 2
+    page.get_by_text("Sweep", exact=True).first.click()
+    page.get_by_role("button", name="Run sweep on the solver pool").click()
+    _wait(lambda: len(sw.records) == 4, timeout=120, what="the sweep's 4 cells")
+    page.get_by_text("4 of 4 cells").first.wait_for(timeout=30_000)
+    heat = page.evaluate(
+        """() => [...document.querySelectorAll('.js-plotly-plot')]
+              .filter(e => e.data && e.data.some(t => t.type === 'heatmap')).length"""
+    )
+    assert heat >= 1
+    _shot(page, "09_sweep")
+    # every cell is a real plan request: compare one with the library's own answer
+    rec = sw.records[3]
+    assert rec["status"] in ("solved", "infeasible")
+    sw.cell["x"].value, sw.cell["y"].value = 1, 1
+    n = session.plans_shown
+    page.get_by_role("button", name="Load cell's scenario").click()
+    (_, xv), (_, yv) = sw.spec.axes
+    _wait(lambda: session.scenario.target[0] == xv[1] and session.scenario.target[2] == yv[1],
+          what="the cell's scenario")  # fmt: skip
+    if rec["status"] == "solved":
+        assert session.wait_for_plan(n + 1, timeout=60)
+        assert session.result["metrics"]["path_length_m"] == pytest.approx(
+            rec["path_length_m"], rel=0.05
+        )
     page.close()

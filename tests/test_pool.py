@@ -51,7 +51,9 @@ def test_twenty_tabs_share_two_processes_and_all_get_their_plan(pool):
         assert t.wait({"figures"})["id"] == rid
         assert len(pool.pids) == 2
     assert set(pool.pids) == pids and pool.restarts == 0  # no process more, none replaced
-    for t in tabs:
+    for t, rid in zip(tabs, rids, strict=True):  # no cross-talk: a tab hears only its own
+        while not t.q.empty():
+            assert t.q.get()["id"] == rid
         t.ch.close()
 
 
@@ -95,6 +97,24 @@ def test_a_dead_process_is_replaced_and_its_tab_told(pool):
     msg = t.wait({"restarted"})
     assert "exited" in msg["reason"]
     rid = t.ch.submit("solve", _scenario(4))
+    assert t.wait({"done"})["id"] == rid
+    assert len(pool.pids) == 2
+    t.ch.close()
+
+
+def test_a_hung_solve_is_killed_and_replaced(pool):
+    """A solve that never looks at its stop flag: a newer request asks it to stop, the pool
+    kills its process after KILL_AFTER_S, tells the tab, and solves the newer request."""
+    from app.worker import KILL_AFTER_S
+
+    t = Tab(pool)
+    t.ch.submit("hang", {})
+    time.sleep(0.5)
+    t0 = time.monotonic()
+    rid = t.ch.submit("solve", _scenario(5))
+    msg = t.wait({"restarted"}, timeout=30)
+    assert "did not stop" in msg["reason"]
+    assert time.monotonic() - t0 >= KILL_AFTER_S - 0.5
     assert t.wait({"done"})["id"] == rid
     assert len(pool.pids) == 2
     t.ch.close()

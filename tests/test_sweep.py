@@ -192,3 +192,15 @@ def test_cli_sweep_summary_maps_and_refusals(tmp_path, capsys):
     assert main(["sweep", str(bad), "--out", str(out)]) == 2
     assert "malformed JSON" in capsys.readouterr().err
     assert Path(out).exists()
+    # a bad spec writes nothing
+    fresh = tmp_path / "fresh.parquet"
+    for grid, needle in (
+        ({"target_w": [1]}, "grid.target_w"),
+        ({"tau_max": []}, "grid.tau_max"),
+        ({"t_f": {"start": 90, "stop": 100, "num": 0}}, "positive integer"),
+        ({"tau_max": ["x"]}, "finite number"),
+    ):
+        bad.write_text(json.dumps({"grid": grid}))
+        assert main(["sweep", str(bad), "--out", str(fresh)]) == 2
+        assert needle in capsys.readouterr().err
+        assert not fresh.exists() and not fresh.with_name(fresh.name + ".parts").exists()

@@ -62,19 +62,26 @@ def _discrete_scale() -> list[list[Any]]:
     return scale
 
 
-def sweep_figure(table: Any, spec: SweepSpec) -> go.Figure:
-    """The maps of a results table (pyarrow) for its spec."""
+def sweep_figure(table: Any, spec: SweepSpec, compact: bool = False) -> go.Figure:
+    """The maps of a results table (pyarrow) for its spec; ``compact``: one map at a time on
+    one axes, chosen with buttons (for a side panel; the first slider position only)."""
     rows = {r["row"]: r for r in table.to_pylist()}
     axes = [(k, v) for k, v in spec.axes if len(v) > 1] or list(spec.axes[:1])
     xk, xv = axes[0]
     yk, yv = axes[1] if len(axes) > 1 else ("", ("",))
     others = [(k, v) for k, v in spec.axes if k not in (xk, yk)]
     combos = list(itertools.product(*(v for _, v in others))) or [()]
-    fig = make_subplots(
-        rows=2, cols=2, subplot_titles=["plan found? (else: the failing constraint)"]
-        + [t for _, t in VALUE_MAPS], horizontal_spacing=0.2, vertical_spacing=0.14,
-    )  # fmt: skip
-    cells = [(1, 1), (1, 2), (2, 1), (2, 2)]
+    if compact:
+        combos = combos[:1]
+        fig = go.Figure()
+    else:
+        fig = make_subplots(
+            rows=2, cols=2, subplot_titles=["plan found? (else: the failing constraint)"]
+            + [t for _, t in VALUE_MAPS], horizontal_spacing=0.2, vertical_spacing=0.14,
+        )  # fmt: skip
+    cells: list[Any] = [{}] * 4 if compact else [
+        {"row": r, "col": c} for r, c in ((1, 1), (1, 2), (2, 1), (2, 2))
+    ]  # fmt: skip
     n_traces = 4
     for ci, combo in enumerate(combos):
         fixed = dict(zip([k for k, _ in others], combo, strict=True))
@@ -101,11 +108,12 @@ def sweep_figure(table: Any, spec: SweepSpec) -> go.Figure:
             go.Heatmap(
                 x=list(xv), y=list(yv), z=Z, text=text, hoverinfo="x+y+text",
                 zmin=-0.5, zmax=len(CATEGORIES) - 0.5, colorscale=_discrete_scale(),
-                colorbar={"x": 0.44, "y": 0.79, "len": 0.45, "ticktext": list(CATEGORIES),
+                colorbar={"x": 1.0 if compact else 0.44, "y": 0.5 if compact else 0.79,
+                          "len": 1.0 if compact else 0.45, "ticktext": list(CATEGORIES),
                           "tickvals": list(range(len(CATEGORIES)))},
                 visible=visible, name="status",
             ),
-            *cells[0],
+            **cells[0],
         )  # fmt: skip
         for (k, label), cell, cb in zip(
             VALUE_MAPS, cells[1:], ((1.0, 0.79), (0.44, 0.21), (1.0, 0.21)), strict=True
@@ -113,14 +121,28 @@ def sweep_figure(table: Any, spec: SweepSpec) -> go.Figure:
             fig.add_trace(
                 go.Heatmap(
                     x=list(xv), y=list(yv), z=V[k], text=text, hoverinfo="x+y+z+text",
-                    colorscale="Viridis", colorbar={"x": cb[0], "y": cb[1], "len": 0.45},
-                    visible=visible, name=label,
+                    colorscale="Viridis", visible=visible and not compact, name=label,
+                    colorbar={"x": 1.0, "y": 0.5, "len": 1.0} if compact
+                    else {"x": cb[0], "y": cb[1], "len": 0.45},
                 ),
-                *cell,
+                **cell,
             )  # fmt: skip
     for cell in cells:
-        fig.update_xaxes(title_text=xk, row=cell[0], col=cell[1])
-        fig.update_yaxes(title_text=yk, row=cell[0], col=cell[1])
+        fig.update_xaxes(title_text=xk, **cell)
+        fig.update_yaxes(title_text=yk, **cell)
+    if compact:
+        names = ["plan?", "torque", "path", "clearance"]
+        buttons = [
+            {"label": n, "method": "update",
+             "args": [{"visible": [j == i for j in range(n_traces)]}]}
+            for i, n in enumerate(names)
+        ]  # fmt: skip
+        fig.update_layout(
+            updatemenus=[{"type": "buttons", "direction": "right", "buttons": buttons,
+                          "x": 0, "y": 1.12, "xanchor": "left", "yanchor": "bottom"}],
+            template="plotly_white", margin={"l": 60, "r": 10, "t": 40, "b": 40},
+        )  # fmt: skip
+        return fig
     if len(combos) > 1:
         steps = []
         for ci, combo in enumerate(combos):
