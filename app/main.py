@@ -12,11 +12,14 @@ import socket
 import sys
 import threading
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import viser
 
 from app.pool import SolverPool
+
+if TYPE_CHECKING:
+    pass
 from app.session import Session
 from app.tour import HOME_VIEW
 from dmc import PAPER_SCENARIO, ChaserModel
@@ -47,14 +50,26 @@ class Dashboard:
     Args:
         host, port: where to listen (port 0 picks a free one; a taken port is an error).
         workers: solver processes shared by every tab (default: the number of cores).
+        scheduler: an existing Dask scheduler's address: every tab's solves and sweeps run on
+            that cluster instead (``app.dask_pool``).
     """
 
     def __init__(
-        self, host: str = "127.0.0.1", port: int = 8080, workers: int | None = None
+        self,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        workers: int | None = None,
+        scheduler: str | None = None,
     ) -> None:
         _check_port(host, port)
         self.model = ChaserModel.from_urdf()
-        self.pool = SolverPool(workers or os.cpu_count() or 1)
+        self.pool: SolverPool | DaskPool
+        if scheduler:
+            from app.dask_pool import DaskPool
+
+            self.pool = DaskPool(scheduler)
+        else:
+            self.pool = SolverPool(workers or os.cpu_count() or 1)
         self.sessions: dict[int, Session] = {}
         self._default: dict[str, Any] | None = None
         self._pending_default: dict[str, Any] = {}
@@ -124,6 +139,12 @@ def main(argv: list[str] | None = None) -> int:
         metavar="N",
         help="solver processes shared by all tabs (default: the number of cores)",
     )
+    ap.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run every solve and sweep on this existing Dask cluster (tcp://host:port)",
+    )
     a = ap.parse_args(argv)
     if a.workers is not None and a.workers < 1:
         print(f"dmc-dashboard: error: --workers {a.workers} must be at least 1", file=sys.stderr)
@@ -132,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"dmc-dashboard: error: --port {a.port} is outside 0..65535", file=sys.stderr)
         return 2
     try:
-        dash = Dashboard(a.host, a.port, a.workers)
+        dash = Dashboard(a.host, a.port, a.workers, a.scheduler)
     except PortInUseError as exc:
         print(f"dmc-dashboard: error: {exc}", file=sys.stderr)
         return 2

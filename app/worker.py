@@ -20,36 +20,31 @@ Message = dict[str, Any]
 KILL_AFTER_S = 3.0
 
 
-def _serve(conn: Connection, latest: Any) -> None:  # runs in the child process
+def answer(msg: Message, send: Callable[[Message], None], wanted: Callable[[], bool]) -> None:
+    """Answer one request (``solve``, ``compare`` or ``sweep``) of the dashboard: progress and
+    the result go out through ``send``; ``wanted()`` turning false stops a solve (answered
+    ``cancelled``). Runs in a pool process (``_serve``) or on a Dask worker
+    (``app.dask_pool``); the model is loaded once per process."""
     import json
+    import os
 
     import numpy as np
 
-    from dmc import (
-        PAPER_SCENARIO,
-        CancelledError,
-        ChaserModel,
-        DmcError,
-        InfeasiblePlanError,
-        InputError,
-        Scenario,
-        plan,
-    )
+    from dmc import CancelledError, DmcError, InfeasiblePlanError, InputError, Scenario, plan
     from dmc.charts import all_figures
     from dmc.collision import clearance_by, collision_model, trajectory_distances
     from dmc.export import sidecar
     from dmc.rollout import without_wheels
-    from dmc.sweep.rows import solve_batch
+    from dmc.sweep.rows import solve_batch, worker_model
 
-    model = ChaserModel.from_urdf()
-    plan(model, PAPER_SCENARIO)  # load the compiled kernels before the first request
-    conn.send({"type": "ready"})
+    model = worker_model()
+    kind, rid = msg.get("type"), msg.get("id")
 
-    def solve_one(rid: int, sc: dict, warm: list | None, want_figures: bool) -> Message:
+    def solve_one(sc: dict, warm: list | None, want_figures: bool) -> Message:
         t0 = time.perf_counter()
 
         def progress(p) -> bool:
-            conn.send(
+            send(
                 {
                     "type": "progress",
                     "id": rid,
@@ -59,7 +54,7 @@ def _serve(conn: Connection, latest: Any) -> None:  # runs in the child process
                     "elapsed_s": time.perf_counter() - t0,
                 }
             )
-            return latest.value == rid
+            return wanted()
 
         scenario = Scenario.from_dict(sc)
         x0 = None if warm is None else np.asarray(warm, dtype=float)
@@ -67,6 +62,7 @@ def _serve(conn: Connection, latest: Any) -> None:  # runs in the child process
         out: Message = {
             "type": "done",
             "id": rid,
+            "pid": os.getpid(),
             "scenario": scenario.to_dict(),
             "table": res.trajectory.table(),
             "metrics": res.metrics.to_dict(),
@@ -88,7 +84,7 @@ def _serve(conn: Connection, latest: Any) -> None:  # runs in the child process
             ghost = without_wheels(model, res.trajectory)
             out["ghost"] = ghost.table()
             out["total_s"] = time.perf_counter() - t0
-            conn.send(out)
+            send(out)
             plans = {scenario.case: res.trajectory}
             figs = all_figures(model, plans, scenario, {scenario.case: ghost})
             return {
@@ -99,6 +95,61 @@ def _serve(conn: Connection, latest: Any) -> None:  # runs in the child process
         out["total_s"] = time.perf_counter() - t0
         return out
 
+    try:
+        if kind == "solve":
+            send(solve_one(msg["scenario"], msg.get("warm"), True))
+        elif kind == "sweep":  # a line of a dashboard sweep (dmc.sweep.rows)
+            job = msg["scenario"]
+            records = solve_batch(job["spec"], job["digest"], list(job["rows"]))
+            send({"type": "sweep_rows", "id": rid, "records": records})
+        else:
+            rows = {}
+            for case in ("C1", "C2", "C3"):
+                sc = dict(msg["scenario"], case=case)
+                try:
+                    r = solve_one(sc, None, False)
+                except InfeasiblePlanError as e:  # one case's refusal is a result too
+                    rows[case] = {"infeasible": str(e), "constraint": e.constraint}
+                    continue
+                rows[case] = {
+                    "metrics": r["metrics"],
+                    "report": r["report"],
+                    "ee": r["table"][:, 31:34],  # ee_x, ee_y, ee_z
+                }
+            send({"type": "compared", "id": rid, "rows": rows})
+    except CancelledError:
+        send({"type": "cancelled", "id": rid, "stale": False})
+    except InfeasiblePlanError as e:
+        send(
+            {
+                "type": "infeasible",
+                "id": rid,
+                "constraint": e.constraint,
+                "violation": e.violation,
+                "message": str(e),
+            }
+        )
+    except InputError as e:
+        send({"type": "invalid", "id": rid, "field": e.field, "message": str(e)})
+    except DmcError as e:
+        send({"type": "error", "id": rid, "message": str(e)})
+    except Exception as e:  # a bug must not take the worker down silently
+        send(
+            {
+                "type": "error",
+                "id": rid,
+                "message": f"{type(e).__name__}: {e}",
+                "traceback": traceback.format_exc(),
+            }
+        )
+
+
+def _serve(conn: Connection, latest: Any) -> None:  # runs in the child process
+    from dmc import PAPER_SCENARIO, plan
+    from dmc.sweep.rows import worker_model
+
+    plan(worker_model(), PAPER_SCENARIO)  # load the compiled kernels before the first request
+    conn.send({"type": "ready"})
     while True:
         try:
             msg = conn.recv()
@@ -123,53 +174,7 @@ def _serve(conn: Connection, latest: Any) -> None:  # runs in the child process
         if latest.value != rid:
             conn.send({"type": "cancelled", "id": rid, "stale": True})
             continue
-        try:
-            if kind == "solve":
-                conn.send(solve_one(rid, msg["scenario"], msg.get("warm"), True))
-            elif kind == "sweep":  # a line of a dashboard sweep (dmc.sweep.rows)
-                job = msg["scenario"]
-                records = solve_batch(job["spec"], job["digest"], list(job["rows"]))
-                conn.send({"type": "sweep_rows", "id": rid, "records": records})
-            else:
-                rows = {}
-                for case in ("C1", "C2", "C3"):
-                    sc = dict(msg["scenario"], case=case)
-                    try:
-                        r = solve_one(rid, sc, None, False)
-                    except InfeasiblePlanError as e:  # one case's refusal is a result too
-                        rows[case] = {"infeasible": str(e), "constraint": e.constraint}
-                        continue
-                    rows[case] = {
-                        "metrics": r["metrics"],
-                        "report": r["report"],
-                        "ee": r["table"][:, 31:34],  # ee_x, ee_y, ee_z
-                    }
-                conn.send({"type": "compared", "id": rid, "rows": rows})
-        except CancelledError:
-            conn.send({"type": "cancelled", "id": rid, "stale": False})
-        except InfeasiblePlanError as e:
-            conn.send(
-                {
-                    "type": "infeasible",
-                    "id": rid,
-                    "constraint": e.constraint,
-                    "violation": e.violation,
-                    "message": str(e),
-                }
-            )
-        except InputError as e:
-            conn.send({"type": "invalid", "id": rid, "field": e.field, "message": str(e)})
-        except DmcError as e:
-            conn.send({"type": "error", "id": rid, "message": str(e)})
-        except Exception as e:  # a bug must not take the worker down silently
-            conn.send(
-                {
-                    "type": "error",
-                    "id": rid,
-                    "message": f"{type(e).__name__}: {e}",
-                    "traceback": traceback.format_exc(),
-                }
-            )
+        answer(msg, conn.send, lambda rid=rid: latest.value == rid)
 
 
 class SolveWorker:

@@ -16,10 +16,7 @@ import threading
 import time
 from pathlib import Path
 
-import msgspec
-import viser
-from viser._messages import ViewerCameraMessage
-from websockets.sync.client import connect
+from app.browser import websocket_tab
 
 from dmc import PAPER_SCENARIO
 
@@ -48,25 +45,6 @@ def _tree_rss_mb(root: int) -> tuple[float, int]:
     return total, n
 
 
-def _tab(url: str, stop: threading.Event) -> None:
-    """A tab: viser's handshake (its version as subprotocol, then a first camera message,
-    after which the server counts the client as connected), then read everything sent."""
-    ws = connect(url, subprotocols=[f"viser-v{viser.__version__}"], max_size=None)  # type: ignore[list-item]
-    cam = ViewerCameraMessage(
-        wxyz=(1.0, 0.0, 0.0, 0.0), position=(-1.2, -6.4, 3.6), fov=1.0, near=0.01, far=100.0,
-        image_height=720, image_width=1280, look_at=(1.1, -1.3, 1.3), up_direction=(0, 0, 1.0),
-    )  # fmt: skip
-    ws.send(msgspec.msgpack.encode(cam.as_serializable_dict()))
-    while not stop.is_set():
-        try:
-            ws.recv(timeout=0.5)
-        except TimeoutError:
-            continue
-        except Exception:
-            break
-    ws.close()
-
-
 def main() -> None:
     from app.main import Dashboard
 
@@ -82,7 +60,7 @@ def main() -> None:
     print(f"dashboard with a pool of {a.workers} solver processes")
     for n in a.tabs:
         while opened < n:
-            threading.Thread(target=_tab, args=(url, stop), daemon=True).start()
+            threading.Thread(target=websocket_tab, args=(url, stop), daemon=True).start()
             opened += 1
         end = time.monotonic() + 60
         while len(dash.sessions) < n and time.monotonic() < end:
