@@ -6,7 +6,8 @@ components, torque limit, final time, clearance) get a range each. The sweep goe
 one task at a time on its own channel (so other tabs' solves are served in between, and a
 newer sweep replaces a running one); each task is a line of neighbouring grid points solved
 with warm starts (``dmc.sweep.rows.solve_batch``). The map is ``dmc.sweep.maps``'s. "Load
-cell" puts the scenario of a chosen cell into the tab and solves it.
+cell": a click on a cell of the map (or its indices typed in) puts that cell's scenario in the
+tab and solves it.
 """
 
 from __future__ import annotations
@@ -42,6 +43,26 @@ FIELDS = {
     "clearance": ("clearance", "m", 0.0, 0.1),
 }
 MAX_CELLS = 400
+CELL_LABEL = "Load cell"
+#: a click on a cell of the sweep map writes "x index, y index" into the cell box (viser has no
+#: plotly click events: an <img> whose load error installs the handler, as React inserts HTML
+#: without running <script> tags; the server sees an ordinary text input update)
+_CLICKS = (
+    '<img alt="" style="display:none" src="data:," onerror="'
+    "if(!window.__dmcSweepClicks){window.__dmcSweepClicks=1;setInterval(function(){"
+    "document.querySelectorAll('.js-plotly-plot').forEach(function(el){"
+    "var m=el.layout&&el.layout.updatemenus;"
+    "if(el.__dmcSweep||!m||!m[0]||!m[0].buttons||m[0].buttons[0].label!=='plan?')return;"
+    "el.__dmcSweep=1;el.on('plotly_click',function(d){var p=d.points[0];"
+    "var lab=Array.from(document.querySelectorAll('label')).find(function(l){"
+    f"return l.textContent.trim()==='{CELL_LABEL}';}});if(!lab)return;"
+    "var box=lab.closest('div').parentElement.querySelector('input,textarea');if(!box)return;"
+    "var proto=box.tagName==='TEXTAREA'?HTMLTextAreaElement.prototype:HTMLInputElement.prototype;"
+    "var set=Object.getOwnPropertyDescriptor(proto,'value').set;"
+    "set.call(box,p.pointIndex[1]+', '+p.pointIndex[0]);"
+    "box.dispatchEvent(new Event('input',{bubbles:true}));});});},500);}"
+    '">'
+)
 
 
 class SweepPanel:
@@ -66,13 +87,12 @@ class SweepPanel:
             self.run = gui.add_button("Run sweep on the solver pool")
             self.status = gui.add_markdown("")
             self.plot = gui.add_plotly(_empty(), aspect=1.1)  # type: ignore[arg-type]
-            self.cell = {
-                "x": gui.add_number("cell x index", 0, min=0, step=1),
-                "y": gui.add_number("cell y index", 0, min=0, step=1),
-            }
-            self.load = gui.add_button("Load cell's scenario")
+            self.cell = gui.add_text(
+                CELL_LABEL, "", hint="click a cell of the map, or type 'x index, y index'"
+            )
+            self.clicks = gui.add_html(_CLICKS)
         self.run.on_click(lambda ev: self.start())
-        self.load.on_click(lambda ev: self.load_cell())
+        self.cell.on_update(lambda ev: self.load_cell())
         self.spec: SweepSpec | None = None
         self.records: dict[int, dict] = {}
         self._todo: list[list[int]] = []
@@ -146,17 +166,26 @@ class SweepPanel:
         self.plot.figure = FigureJson(json.loads(fig.to_json()))  # type: ignore[assignment]
 
     def load_cell(self) -> None:
+        """Put the scenario of the cell named in the cell box ("x index, y index") in the tab
+        and solve it."""
+        text = str(self.cell.value).strip()
         spec = self.spec
-        if spec is None:
-            self.status.content = "Run a sweep first."
+        if not text:
             return
-        ix, iy = int(self.cell["x"].value), int(self.cell["y"].value)
-        (_, xv), (_, yv) = spec.axes
+        if spec is None:
+            self.status.content = "Run a sweep first, then click a cell."
+            return
+        try:
+            ix, iy = (int(v) for v in text.replace(" ", "").split(","))
+        except ValueError:
+            self.status.content = f"cell {text!r}: expected 'x index, y index', e.g. '2, 0'"
+            return
+        (xk, xv), (yk, yv) = spec.axes
         if not (0 <= ix < len(xv) and 0 <= iy < len(yv)):
             self.status.content = f"cell ({ix}, {iy}) is outside the {len(xv)} x {len(yv)} map"
             return
-        point = {spec.axes[0][0]: xv[ix], spec.axes[1][0]: yv[iy]}
-        self.session.apply_scenario(spec.scenario(point))
+        self.status.content = f"Loaded the cell {xk} = {xv[ix]:g}, {yk} = {yv[iy]:g}"
+        self.session.apply_scenario(spec.scenario({xk: xv[ix], yk: yv[iy]}))
 
     def close(self) -> None:
         self.channel.close()

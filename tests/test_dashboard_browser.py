@@ -215,7 +215,8 @@ def test_compare_three_cases(browser, dash):
     page, session = _open(browser, dash)
     page.get_by_text("Compare C1 / C2 / C3").first.click()
     page.get_by_role("button", name="Solve all three cases").click()
-    page.get_by_text("Paths in the scene").first.wait_for(timeout=60_000)
+    # three cold solves; software WebGL in the same two cores slows them to ~30-40 s
+    page.get_by_text("Paths in the scene").first.wait_for(timeout=180_000)
     assert set(session.compare_rows) == {"C1", "C2", "C3"}
     assert set(session.scene.compare_paths) == {"C1", "C2", "C3"}
     _shot(page, "05_compare")
@@ -375,15 +376,25 @@ def test_sweep_panel_fills_a_map_on_the_pool_and_loads_a_cell(browser, dash):
     )
     assert heat >= 1
     _shot(page, "09_sweep")
-    # every cell is a real plan request: compare one with the library's own answer
+    # click the map's cell (x index 1, y index 1) with the mouse: its scenario is loaded
     rec = sw.records[3]
     assert rec["status"] in ("solved", "infeasible")
-    sw.cell["x"].value, sw.cell["y"].value = 1, 1
-    n = session.plans_shown
-    page.get_by_role("button", name="Load cell's scenario").click()
     (_, xv), (_, yv) = sw.spec.axes
+    page.wait_for_timeout(1500)  # the click handler attaches within 0.5 s
+    px, py = page.evaluate(
+        """([x, y]) => { const el = [...document.querySelectorAll('.js-plotly-plot')]
+              .find(e => e.layout && e.layout.updatemenus);
+            el.scrollIntoView({block: "center"});
+            const xa = el._fullLayout.xaxis, ya = el._fullLayout.yaxis;
+            const r = el.getBoundingClientRect();
+            return [r.left + xa._offset + xa.l2p(x), r.top + ya._offset + ya.l2p(y)]; }""",
+        [xv[1], yv[1]],
+    )
+    n = session.plans_shown
+    page.mouse.click(px, py)
     _wait(lambda: session.scenario.target[0] == xv[1] and session.scenario.target[2] == yv[1],
-          what="the cell's scenario")  # fmt: skip
+          what="the clicked cell's scenario")  # fmt: skip
+    assert sw.cell.value.replace(" ", "") == "1,1"
     if rec["status"] == "solved":
         assert session.wait_for_plan(n + 1, timeout=60)
         assert session.result["metrics"]["path_length_m"] == pytest.approx(

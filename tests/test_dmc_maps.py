@@ -71,7 +71,9 @@ def test_null_space_projector(q, z):
     P = null_space_projector(K.Ht_bm)
     np.testing.assert_allclose(P @ P, P, atol=1e-10)
     np.testing.assert_allclose(P, P.T, atol=1e-10)
-    np.testing.assert_allclose(K.Ht_bm @ (P @ z), 0, atol=1e-9)
+    # the pseudoinverse goes through H H^T: rounding grows with cond(H)^2 |H|
+    tol = 1e-15 * np.linalg.cond(K.Ht_bm) ** 2 * np.abs(K.Ht_bm).max() * (1 + np.abs(z).max())
+    np.testing.assert_allclose(K.Ht_bm @ (P @ z), 0, atol=max(1e-9, tol))
     np.testing.assert_allclose(pseudoinverse(K.Ht_bm), np.linalg.pinv(K.Ht_bm), atol=1e-10)
 
 

@@ -108,8 +108,11 @@ def test_a_hung_solve_is_killed_and_replaced(pool):
     from app.worker import KILL_AFTER_S
 
     t = Tab(pool)
-    t.ch.submit("hang", {})
-    time.sleep(0.5)
+    hang = t.ch.submit("hang", {})
+    end = time.monotonic() + 120  # until a process has taken it (they may still be starting)
+    while not any(s.job and s.job[1] == hang for s in pool._slots):
+        assert time.monotonic() < end, "no process took the request"
+        time.sleep(0.05)
     t0 = time.monotonic()
     rid = t.ch.submit("solve", _scenario(5))
     msg = t.wait({"restarted"}, timeout=30)
