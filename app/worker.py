@@ -69,7 +69,7 @@ def answer(msg: Message, send: Callable[[Message], None], wanted: Callable[[], b
             "report": res.report.to_dict(),
             "x": res.x.tolist(),
             "pivots": None if res.pivots is None else list(res.pivots),
-            "sidecar": sidecar(res),
+            "sidecar": sidecar(res, model),
             # least distance of each body at each sample (the scene tints links by it)
             "body_clearance": {
                 k: v.tolist()

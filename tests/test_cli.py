@@ -140,3 +140,24 @@ def test_negative_exponent_on_the_command_line(tmp_path):
     assert r.returncode == 0, r.stderr
     side = json.loads((tmp_path / "n.json").read_text())
     assert side["scenario"]["v_final"] == [0.001, 0.002, -1e-4]
+
+
+def test_urdf_option_records_the_robot_and_refuses_a_broken_one(tmp_path):
+    import hashlib
+    import shutil
+
+    from dmc.model import DEFAULT_URDF
+
+    mine = tmp_path / "my_chaser.urdf"
+    shutil.copy(DEFAULT_URDF, mine)
+    out = tmp_path / "p.csv"
+    r = run("plan", "--case", "C1", "--urdf", str(mine), "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    side = json.loads(out.with_suffix(".json").read_text())
+    assert side["urdf_name"] == "my_chaser.urdf"
+    assert side["urdf_sha256"] == hashlib.sha256(mine.read_bytes()).hexdigest()
+    broken = tmp_path / "broken.urdf"
+    broken.write_text("<robot name='x'><link name='base'>")
+    r = run("plan", "--urdf", str(broken), "--out", str(tmp_path / "b.csv"))
+    assert r.returncode == 2 and "not well-formed XML" in r.stderr
+    assert not (tmp_path / "b.csv").exists()

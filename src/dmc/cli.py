@@ -119,6 +119,12 @@ def _parser() -> argparse.ArgumentParser:
         help="plan as the paper does, blind to the bodies' shapes (clearance still reported)",
     )
     pl.add_argument(
+        "--urdf",
+        default=None,
+        metavar="PATH",
+        help="the chaser's robot description (default: the package's assets/chaser.urdf)",
+    )
+    pl.add_argument(
         "--out",
         default="plan.csv",
         metavar="PATH.csv",
@@ -186,13 +192,13 @@ def _scenario(a: argparse.Namespace):
 
 
 def _cmd_plan(a: argparse.Namespace) -> int:
-    model = ChaserModel.from_urdf()
+    model = ChaserModel.from_urdf() if a.urdf is None else ChaserModel.from_urdf(a.urdf)
     out = Path(a.out)
     if out.suffix != ".csv":
         raise InputError("--out", f"{a.out!r} must end in .csv")
     scenario = _scenario(a)
     result = plan(model, scenario)
-    save_plan(out, result)
+    save_plan(out, result, model)
     m, r = result.metrics, result.report
     summary = {
         "case": scenario.case,

@@ -4,6 +4,7 @@ can be repeated from it (:func:`scenario_from_sidecar`)."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -12,14 +13,16 @@ import numpy as np
 
 from dmc import __version__
 from dmc.errors import InputError
+from dmc.model import ChaserModel
 from dmc.planner.scenario import Scenario
 from dmc.planner.solve import PlanResult
 from dmc.trajectory import write_trajectory
 
 
-def sidecar(result: PlanResult) -> dict[str, Any]:
-    """The JSON sidecar of a plan."""
-    return {
+def sidecar(result: PlanResult, model: ChaserModel | None = None) -> dict[str, Any]:
+    """The JSON sidecar of a plan (with ``model``: which robot description it is for, by file
+    name and SHA-256 of its bytes)."""
+    out: dict[str, Any] = {
         "format": "dmc-trajectory/1",
         "dmc_version": __version__,
         "scenario": result.scenario.to_dict(),
@@ -32,11 +35,15 @@ def sidecar(result: PlanResult) -> dict[str, Any]:
         "initial_guess": result.x0.tolist() if result.report.warm_started else None,
         "units": "SI: m, s, kg, rad, N m; inertial frame = base frame at t = 0",
     }
+    if model is not None:
+        out["urdf_name"] = Path(model.urdf_path).name
+        out["urdf_sha256"] = hashlib.sha256(Path(model.urdf_path).read_bytes()).hexdigest()
+    return out
 
 
-def save_plan(path: str | Path, result: PlanResult) -> Path:
+def save_plan(path: str | Path, result: PlanResult, model: ChaserModel | None = None) -> Path:
     """Write the trajectory CSV and its sidecar atomically; returns the CSV path."""
-    return write_trajectory(path, result.trajectory, sidecar(result))
+    return write_trajectory(path, result.trajectory, sidecar(result, model))
 
 
 def initial_guess_from_sidecar(data: dict[str, Any]) -> np.ndarray | None:

@@ -172,9 +172,9 @@ def write_report(out_dir: str | Path, model: ChaserModel | None = None) -> Path:
     blind = run_cases(model, avoid_collisions=False)
     flyable = run_cases(model, ("C1", "C2", "C3", "C4"))
     for c, r in flyable.items():
-        save_plan(out / f"paper_{c}.csv", r)
+        save_plan(out / f"paper_{c}.csv", r, model)
     for c, r in blind.items():
-        save_plan(out / f"blind_{c}.csv", r)
+        save_plan(out / f"blind_{c}.csv", r, model)
     s = PAPER_SCENARIO
     plans = {c: r.trajectory for c, r in flyable.items()}
     figs = charts.all_figures(model, plans, s)
