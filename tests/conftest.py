@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import queue
+import time
+
 import numpy as np
 import pytest
 
@@ -29,3 +32,31 @@ def random_arm(rng: np.random.Generator, model, n: int | None = None) -> np.ndar
     lo, hi = model.q_lower[model.arm], model.q_upper[model.arm]
     shape = (7,) if n is None else (n, 7)
     return rng.uniform(lo, hi, size=shape)
+
+
+def wait_until(cond, timeout: float = 60.0, what: str = "") -> None:
+    """Poll ``cond()`` every 0.1 s until it is true, or fail naming ``what``."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+class Inbox:
+    """Collects a solver owner's messages (a callable for ``on_message``)."""
+
+    def __init__(self) -> None:
+        self.q: queue.Queue = queue.Queue()
+
+    def __call__(self, msg) -> None:
+        self.q.put(msg)
+
+    def wait(self, kinds, timeout: float = 60.0):
+        """The next message whose type is in ``kinds`` (others are skipped)."""
+        end = time.monotonic() + timeout
+        while True:
+            msg = self.q.get(timeout=max(0.01, end - time.monotonic()))
+            if msg["type"] in kinds:
+                return msg

@@ -4,7 +4,6 @@ replacement after a crash), debouncing, and the chart cursor."""
 from __future__ import annotations
 
 import json
-import queue
 import time
 
 import pytest
@@ -12,22 +11,8 @@ from app.debounce import Debouncer
 from app.figures import FigureJson
 from app.worker import SolveWorker
 
+from conftest import Inbox
 from dmc import PAPER_SCENARIO
-
-
-class Inbox:
-    def __init__(self):
-        self.q: queue.Queue = queue.Queue()
-
-    def __call__(self, msg):
-        self.q.put(msg)
-
-    def wait(self, kinds, timeout=60.0):
-        end = time.monotonic() + timeout
-        while True:
-            msg = self.q.get(timeout=max(0.01, end - time.monotonic()))
-            if msg["type"] in kinds:
-                return msg
 
 
 @pytest.fixture(scope="module")

@@ -16,6 +16,7 @@ import pytest
 from app.browser import CHROMIUM as CHROMIUM_PATH
 from app.browser import CHROMIUM_ARGS, set_number
 
+from conftest import wait_until
 from dmc import PAPER_SCENARIO
 from dmc.trajectory import COLUMNS, parse_trajectory_csv
 
@@ -65,13 +66,7 @@ def _shot(page, name):
     page.screenshot(path=str(ARTIFACTS / f"{name}.png"))
 
 
-def _wait(cond, timeout=60.0, what=""):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return
-        time.sleep(0.1)
-    raise AssertionError(f"timed out waiting for {what}")
+_wait = wait_until
 
 
 def _torque_band(page):

@@ -13,18 +13,13 @@ import time
 import pytest
 from app.browser import websocket_tab
 
+from conftest import wait_until
 from dmc import PAPER_SCENARIO
 
 pytest.importorskip("dask.distributed")
 
 
-def _wait(cond, timeout=120.0, what=""):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return
-        time.sleep(0.1)
-    raise AssertionError(f"timed out waiting for {what}")
+_wait = wait_until
 
 
 @pytest.fixture(scope="module")

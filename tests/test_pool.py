@@ -3,29 +3,25 @@ request of each tab wins, tabs are served in turn, dead processes are replaced."
 
 from __future__ import annotations
 
-import queue
 import threading
 import time
 
 import pytest
 from app.pool import SolverPool
 
+from conftest import Inbox
 from dmc import PAPER_SCENARIO
 
 
-class Tab:
+class Tab(Inbox):
     """What a browser tab's session sees of the pool."""
 
     def __init__(self, pool: SolverPool) -> None:
-        self.q: queue.Queue = queue.Queue()
-        self.ch = pool.channel(self.q.put)
+        super().__init__()
+        self.ch = pool.channel(self)
 
     def wait(self, kinds, timeout=120.0):
-        end = time.monotonic() + timeout
-        while True:
-            msg = self.q.get(timeout=max(0.01, end - time.monotonic()))
-            if msg["type"] in kinds:
-                return msg
+        return super().wait(kinds, timeout)
 
 
 @pytest.fixture(scope="module")
