@@ -29,6 +29,7 @@ from app.scene import ChaserScene
 from app.sweep_panel import SweepPanel
 from app.tour import HOME_VIEW, Tour
 from dmc import PAPER_SCENARIO, InputError, Scenario, Trajectory
+from dmc.capture import target_motion
 from dmc.export import initial_guess_from_sidecar, scenario_from_sidecar
 from dmc.planner.scenario import CASE_DESCRIPTIONS
 from dmc.replay import replay_html
@@ -334,7 +335,11 @@ class Session:
             self._quiet -= 1
         self.scene.set_target_body(s.target_body)
         self.scene.set_plan(
-            traj, ghost, np.asarray(s.v_final), msg.get("body_clearance"), s.clearance
+            traj,
+            ghost,
+            target_motion(s).capture_velocity(s.v_final),
+            msg.get("body_clearance"),
+            s.clearance,
         )
         if from_input and self.last_input_at is not None:
             self.latencies.append(time.perf_counter() - self.last_input_at)

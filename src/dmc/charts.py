@@ -12,6 +12,7 @@ import numpy as np
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
+from dmc.capture import target_motion
 from dmc.collision import clearance_by, collision_model, trajectory_distances
 from dmc.metrics import base_attitude_deviation
 from dmc.model import ChaserModel
@@ -152,14 +153,14 @@ def end_effector_position(plans: Plans, scenario: Scenario, overlay: bool = Fals
 
 
 def end_effector_velocity(plans: Plans, scenario: Scenario, overlay: bool = False) -> go.Figure:
-    """Figs. 6-8: v_h(t) per axis, with the required final velocity marked (``overlay``: one
-    axes)."""
+    """Figs. 6-8: v_h(t) per axis, with the required final velocity marked (a spinning
+    target's grasp-point velocity plus v_final; ``overlay``: one axes)."""
     return _per_axis(
         plans,
         "End-effector velocity v_h (figs. 6-8)",
         lambda tr: tr.ee_vel,
         "m/s",
-        targets=scenario.v_final,
+        targets=target_motion(scenario).capture_velocity(scenario.v_final),
         overlay=overlay,
     )
 

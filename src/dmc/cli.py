@@ -19,6 +19,7 @@ from dmc.errors import DmcError, InfeasiblePlanError, InputError
 from dmc.export import save_plan
 from dmc.model import ChaserModel
 from dmc.planner import CASES, LIMITS, PAPER_SCENARIO, plan
+from dmc.planner.scenario import MAX_SPIN_DEG_S, check_spin
 
 # option -> scenario field (for naming the option in messages)
 _FIELD_OPTION = {
@@ -31,6 +32,8 @@ _FIELD_OPTION = {
     "n_knots": "--knots",
     "q0_arm": "--q0-deg",
     "clearance": "--clearance",
+    "target_spin": "--target-spin",
+    "match_orientation": "--match-orientation",
 }
 
 
@@ -114,6 +117,22 @@ def _parser() -> argparse.ArgumentParser:
         help=f"least distance kept between bodies that may not touch [m] (default {s.clearance})",
     )
     pl.add_argument(
+        "--target-spin",
+        nargs=3,
+        type=float,
+        metavar=("WX", "WY", "WZ"),
+        default=(0.0, 0.0, 0.0),
+        help="the target's spin [deg/s], inertial frame, about its centre, |w| <= "
+        f"{MAX_SPIN_DEG_S:g} (default 0 0 0); --target is then the grasp point at t_f and "
+        "--vfinal the velocity relative to it",
+    )
+    pl.add_argument(
+        "--match-orientation",
+        action="store_true",
+        help="at t_f align the gripper's approach axis with the grasp fixture and turn with "
+        "the target",
+    )
+    pl.add_argument(
         "--ignore-collisions",
         action="store_true",
         help="plan as the paper does, blind to the bodies' shapes (clearance still reported)",
@@ -185,10 +204,22 @@ def _scenario(a: argparse.Namespace):
         "n_knots": a.knots,
         "clearance": a.clearance,
         "avoid_collisions": not a.ignore_collisions,
+        "target_spin": _spin(a.target_spin),
+        "match_orientation": a.match_orientation,
     }
     if a.q0_deg is not None:
         kw["q0_arm"] = tuple(math.radians(v) for v in a.q0_deg)
     return PAPER_SCENARIO.with_(**kw)
+
+
+def _spin(deg_s: list[float]) -> tuple[float, float, float]:
+    """--target-spin [deg/s] -> rad/s, refused (naming the option) when out of range."""
+    try:
+        check_spin(tuple(math.radians(v) for v in deg_s))
+    except InputError as e:
+        raise InputError("--target-spin", str(e).split(": ", 1)[-1]) from None
+    x, y, z = (math.radians(v) for v in deg_s)
+    return (x, y, z)
 
 
 def _cmd_plan(a: argparse.Namespace) -> int:
@@ -217,6 +248,9 @@ def _cmd_plan(a: argparse.Namespace) -> int:
         "min_clearance_m": m.min_clearance_m,
         "min_clearance_pair": list(m.min_clearance_pair),
         "min_clearance_t_s": m.min_clearance_t_s,
+        "capture_rel_speed_mps": m.capture_rel_speed_mps,
+        "capture_rel_angular_speed_radps": m.capture_rel_angular_speed_radps,
+        "capture_axis_error_deg": m.capture_axis_error_deg,
         "csv": str(out),
         "json": str(out.with_suffix(".json")),
     }
@@ -304,10 +338,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"dmc: error: {msg}", file=sys.stderr)
         return 2
     except InfeasiblePlanError as exc:
-        print(
-            f"dmc: no feasible plan ({exc.constraint}, by {exc.violation:.4g}): {exc}",
-            file=sys.stderr,
-        )
+        by = f", by {exc.violation:.4g}" if math.isfinite(exc.violation) else ""
+        print(f"dmc: no feasible plan ({exc.constraint}{by}): {exc}", file=sys.stderr)
         return 3
     except DmcError as exc:
         print(f"dmc: error: {exc}", file=sys.stderr)

@@ -347,15 +347,20 @@ def clearance_by(cm: CollisionModel, D: Array, key: str = "group") -> dict[str, 
     return out
 
 
-def trajectory_distances(model: ChaserModel, scenario: Any, q_arm: Array) -> Array:
-    """Exact signed distances (N, P) of every pair along arm angles q_arm (N, 7) planned for
-    ``scenario`` (its target body and grasp point; the centre of mass at its t = 0 value)."""
+def trajectory_distances(
+    model: ChaserModel, scenario: Any, q_arm: Array, t: Array | None = None
+) -> Array:
+    """Exact signed distances (N, P) of every pair along arm angles q_arm (N, 7) at times t
+    (N,) [s] (default: uniform from 0 to t_f) planned for ``scenario`` (its target body, grasp
+    point and spin; the centre of mass at its t = 0 value)."""
+    from dmc.capture import target_motion
     from dmc.momentum import dmc_kinematics
-    from dmc.target import target_pose
 
     cm = collision_model(model, scenario.target_body)
-    R_t, p_t = target_pose(np.asarray(scenario.target))
-    r_g0 = dmc_kinematics(model, np.asarray(q_arm)[0]).r_g_rel
+    q_arm = np.asarray(q_arm)
+    t = np.linspace(0.0, scenario.t_f, len(q_arm)) if t is None else np.asarray(t, dtype=float)
+    R_t, p_t = target_motion(scenario).poses(t)
+    r_g0 = dmc_kinematics(model, q_arm[0]).r_g_rel
     return signed_distances(cm, model, q_arm, R_t, p_t, r_g0)
 
 

@@ -47,8 +47,9 @@ class InfeasiblePlanError(PlanningError):
 
     Attributes:
         constraint: which constraint failed: ``"reach"`` (target out of reach, eq. 5),
-            ``"final_velocity"`` (eq. 6), ``"joint_limits"`` (eq. 7), ``"wheel_torque"`` (eq. 8)
-            or ``"convergence"``.
+            ``"final_velocity"`` (eq. 6), ``"joint_limits"`` (eq. 7), ``"wheel_torque"`` (eq. 8),
+            ``"joint_velocity"``, ``"wheel_speed"``, ``"collision"`` (depth or shortfall, m),
+            ``"orientation"`` (gripper axis at capture, deg) or ``"convergence"``.
         violation: by how much, in the constraint's SI unit (m, m/s, rad, N m).
         report: the solver report of the best attempt (or ``None`` if decided before solving).
     """

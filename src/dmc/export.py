@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from dmc import __version__
+from dmc.capture import EE_APPROACH_AXIS, target_motion
 from dmc.errors import InputError
 from dmc.model import ChaserModel
 from dmc.planner.scenario import Scenario
@@ -34,11 +35,29 @@ def sidecar(result: PlanResult, model: ChaserModel | None = None) -> dict[str, A
         # it, solving the scenario again gives this plan exactly
         "initial_guess": result.x0.tolist() if result.report.warm_started else None,
         "units": "SI: m, s, kg, rad, N m; inertial frame = base frame at t = 0",
+        "capture": capture_block(result),
     }
     if model is not None:
         out["urdf_name"] = Path(model.urdf_path).name
         out["urdf_sha256"] = hashlib.sha256(Path(model.urdf_path).read_bytes()).hexdigest()
     return out
+
+
+def capture_block(result: PlanResult) -> dict[str, Any]:
+    """The sidecar's ``capture`` block (contract, "Tumbling target"): the gripper's approach
+    axis in its own frame, the fixture's approach direction at t_f (unit vectors, inertial
+    frame), the spin, whether the orientation was matched, and how the capture went."""
+    s, m = result.scenario, result.metrics
+    return {
+        "ee_axis_in_ee_frame": EE_APPROACH_AXIS.tolist(),
+        "desired_axis_at_tf": target_motion(s).desired_axis.tolist(),
+        "target_spin_radps": [float(w) for w in s.target_spin],
+        "target_centre_m": target_motion(s).centre.tolist(),
+        "match_orientation": s.match_orientation,
+        "capture_rel_speed_mps": m.capture_rel_speed_mps,
+        "capture_rel_angular_speed_radps": m.capture_rel_angular_speed_radps,
+        "capture_axis_error_deg": m.capture_axis_error_deg,
+    }
 
 
 def save_plan(path: str | Path, result: PlanResult, model: ChaserModel | None = None) -> Path:

@@ -10,12 +10,28 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import least_squares, minimize
 
+from dmc.capture import (
+    EE_APPROACH_AXIS,
+    angle_between,
+    ee_rotation_and_axes,
+    perpendicular_basis,
+)
 from dmc.errors import InfeasiblePlanError
 from dmc.model import ChaserModel
 from dmc.momentum import dmc_kinematics
 
 REACH_TOL = 1e-4  # [m] IK residual accepted as "reached"
 LIMIT_MARGIN = np.radians(1.0)  # [rad] IK stays this far inside the joint limits
+AXIS_WEIGHT = 0.3  # [m/rad] an axis error of 1 rad counts like 0.3 m of position error
+AXIS_TOL = np.radians(0.05)  # [rad] IK residual of the approach axis accepted as aligned
+
+
+def approach_axis(model: ChaserModel, q_arm: NDArray) -> tuple[NDArray, NDArray]:
+    """The gripper's approach axis a (3,) at arm angles (7,) [rad] (base level, DMC) and its
+    derivative (3, 7) by the arm angles: column j is k_j x a (joint j turns a about k_j)."""
+    R_ee, k = ee_rotation_and_axes(model, np.asarray(q_arm, dtype=float))
+    a = R_ee @ EE_APPROACH_AXIS
+    return a, np.cross(k, a).T
 
 
 class Reach(NamedTuple):
@@ -62,12 +78,16 @@ def reach_configuration(
     q0_arm: NDArray,
     target: NDArray,
     joints: tuple[int, ...] = tuple(range(7)),
+    axis: NDArray | None = None,
 ) -> Reach:
-    """Arm angles near ``q0_arm`` whose DMC end-effector position is ``target``.
+    """Arm angles near ``q0_arm`` whose DMC end-effector position is ``target`` (and, given
+    ``axis`` (3,), whose gripper approach axis is ``axis``).
 
     Only ``joints`` move (C3 moves three). Bounded least squares within the joint limits.
     """
     target = np.asarray(target, dtype=float)
+    if axis is not None:
+        return _reach_with_axis(model, q0_arm, target, joints, np.asarray(axis, dtype=float))
     idx, lo, hi, full, res = _subspace(model, q0_arm, target, joints)
 
     def jac(z: NDArray) -> NDArray:
@@ -98,11 +118,58 @@ def reach_configuration(
     return Reach(q, best[1], res(best[0]) + target)
 
 
-def check_reachable(model: ChaserModel, q0_arm: NDArray, target: NDArray, joints=None) -> Reach:
+def _reach_with_axis(model, q0_arm, target, joints, axis) -> Reach:
+    """Position and approach axis together: bounded least squares on [r_h - target,
+    AXIS_WEIGHT (a - axis)] from q0 and from a few spread starts; the residual reported is the
+    position's (the axis error is checked by :func:`check_reachable`)."""
+    idx, lo, hi, full, res = _subspace(model, q0_arm, target, joints)
+
+    def f(z: NDArray) -> NDArray:
+        a, _ = approach_axis(model, full(z))
+        return np.concatenate([res(z), AXIS_WEIGHT * (a - axis)])
+
+    def jac(z: NDArray) -> NDArray:
+        _, Ja = approach_axis(model, full(z))
+        return np.vstack([dmc_kinematics(model, full(z)).J_star[:, idx], AXIS_WEIGHT * Ja[:, idx]])
+
+    z0 = np.clip(np.asarray(q0_arm, dtype=float)[idx], lo, hi)
+    rng = np.random.default_rng(0)  # fixed: the same request gives the same guess
+    best = None
+    for start in (z0, *(rng.uniform(lo, hi) for _ in range(6))):
+        sol = least_squares(f, start, jac=jac, bounds=(lo, hi), xtol=1e-12, ftol=1e-12)
+        cost = float(np.linalg.norm(sol.fun))
+        if best is None or cost < best[0]:
+            best = (cost, sol.x)
+        if cost < 1e-6:
+            break
+    assert best is not None
+    z = best[1]
+    return Reach(full(z), float(np.linalg.norm(res(z))), res(z) + target)
+
+
+def axis_error(model: ChaserModel, q_arm: NDArray, axis: NDArray) -> float:
+    """[rad] angle between the gripper's approach axis at q_arm (7,) and ``axis`` (3,)."""
+    return angle_between(approach_axis(model, q_arm)[0], axis)
+
+
+def check_reachable(
+    model: ChaserModel, q0_arm: NDArray, target: NDArray, joints=None, axis: NDArray | None = None
+) -> Reach:
     """:func:`reach_configuration`, raising :class:`InfeasiblePlanError` ("reach") if the target
-    lies outside the workspace by more than 1 mm."""
+    lies outside the workspace by more than 1 mm, or ("orientation") if the gripper cannot
+    point along ``axis`` there."""
     joints = tuple(range(7)) if joints is None else tuple(joints)
-    r = reach_configuration(model, q0_arm, target, joints)
+    r = reach_configuration(model, q0_arm, target, joints, axis)
+    if axis is not None and r.residual <= 1e-3:
+        err = axis_error(model, r.q_arm, axis)
+        if err > AXIS_TOL:
+            raise InfeasiblePlanError(
+                "orientation",
+                float(np.degrees(err)),
+                f"at the grasp point {np.round(target, 4).tolist()} m the gripper cannot point "
+                f"along the fixture's approach axis {np.round(axis, 4).tolist()}: the closest "
+                f"it comes within the joint limits is {np.degrees(err):.2f} deg off",
+            )
     if r.residual > 1e-3:
         which = "" if len(joints) == 7 else f" with only joints {[j + 1 for j in joints]} moving"
         raise InfeasiblePlanError(
@@ -128,6 +195,7 @@ def clear_reach_configuration(
     distances: Callable[[NDArray], tuple[NDArray, NDArray]],
     margins: tuple[float, ...],
     starts: int = 8,
+    axis: NDArray | None = None,
 ) -> Reach | None:
     """A reaching configuration whose bodies keep a margin [m] apart, nearest to q0.
 
@@ -137,17 +205,33 @@ def clear_reach_configuration(
     margin in turn (largest first), starting from the plain inverse kinematics and then from a
     fixed set of spread-out starts (the reaching configurations of three joints are isolated:
     elbow up or down) at the smallest margin; returns the first configuration that satisfies
-    everything, or ``None``.
+    everything, or ``None``. With ``axis`` (3,) the gripper's approach axis must also point
+    along it (two more equalities, and a · axis >= 0).
     """
     q0_arm = np.asarray(q0_arm, dtype=float)
     target = np.asarray(target, dtype=float)
-    idx, lo, hi, full, res = _subspace(model, q0_arm, target, joints)
+    idx, lo, hi, full, pos_res = _subspace(model, q0_arm, target, joints)
     z_ref = q0_arm[idx]
+    if axis is not None:
+        b1, b2 = perpendicular_basis(axis)
+        B = np.vstack([b1, b2])
+
+    def res(z: NDArray) -> NDArray:
+        if axis is None:
+            return pos_res(z)
+        return np.concatenate([pos_res(z), AXIS_WEIGHT * (B @ approach_axis(model, full(z))[0])])
 
     def jac(z: NDArray) -> NDArray:
-        return dmc_kinematics(model, full(z)).J_star[:, idx]
+        J = dmc_kinematics(model, full(z)).J_star[:, idx]
+        if axis is None:
+            return J
+        return np.vstack([J, AXIS_WEIGHT * (B @ approach_axis(model, full(z))[1][:, idx])])
 
-    first = reach_configuration(model, q0_arm, target, joints).q_arm[idx]
+    def reached(z: NDArray) -> bool:
+        ok = bool(np.linalg.norm(pos_res(z)) < REACH_TOL)
+        return ok and (axis is None or axis_error(model, full(z), axis) < AXIS_TOL)
+
+    first = reach_configuration(model, q0_arm, target, joints, axis).q_arm[idx]
     rng = np.random.default_rng(0)  # fixed: the same request gives the same guess
     candidates = [first, *(rng.uniform(lo, hi) for _ in range(starts))]
     if len(idx) <= 3:  # isolated solutions: find them, keep the nearest clear one
@@ -157,13 +241,13 @@ def clear_reach_configuration(
                 res, np.clip(z0, lo, hi), jac=jac, bounds=(lo, hi), xtol=1e-12, ftol=1e-12
             )
             z = sol.x
-            if np.linalg.norm(res(z)) < REACH_TOL and distances(full(z))[0].min() >= margins[-1]:
+            if reached(z) and distances(full(z))[0].min() >= margins[-1]:
                 d = float(np.sum((z - z_ref) ** 2))
                 if best is None or d < best[0]:
                     best = (d, z)
         if best is None:
             return None
-        r = res(best[1])
+        r = pos_res(best[1])
         return Reach(full(best[1]), float(np.linalg.norm(r)), r + target)
     tries = [(mg, first) for mg in margins] + [(margins[-1], z0) for z0 in candidates[1:]]
     for margin, z0 in tries:
@@ -179,6 +263,14 @@ def clear_reach_configuration(
                 "jac": lambda z: distances(full(z))[1][:, idx],
             },
         ]
+        if axis is not None:  # the gripper points at the fixture, not away from it
+            cons.append(
+                {
+                    "type": "ineq",
+                    "fun": lambda z: np.array([approach_axis(model, full(z))[0] @ axis]),
+                    "jac": lambda z: (axis @ approach_axis(model, full(z))[1])[None, idx],
+                }
+            )
         sol = minimize(
             lambda z: float(np.sum((z - z_ref) ** 2)),
             np.clip(z0, lo, hi),
@@ -189,7 +281,41 @@ def clear_reach_configuration(
             options={"maxiter": 60, "ftol": 1e-12},
         )
         z = np.clip(sol.x, lo, hi)
-        r = res(z)
-        if np.linalg.norm(r) < REACH_TOL and distances(full(z))[0].min() >= margin - 1e-6:
+        r = pos_res(z)
+        if reached(z) and distances(full(z))[0].min() >= margin - 1e-6:
             return Reach(full(z), float(np.linalg.norm(r)), r + target)
     return None
+
+
+def track_path(
+    model: ChaserModel,
+    q_start: NDArray,
+    q0_arm: NDArray,
+    positions: NDArray,
+    axes: NDArray | None,
+    joints: tuple[int, ...] = tuple(range(7)),
+    iterations: int = 3,
+) -> NDArray:
+    """Arm angles (N, 7) [rad] that follow end-effector positions (N, 3) [m] (and, given
+    ``axes`` (N, 3), gripper approach axes) under DMC, sample by sample from ``q_start``
+    (7,): a few damped Gauss-Newton steps per sample over the moving ``joints``, within the
+    joint limits. ``q0_arm`` (7,) fixes the centre of mass (the chaser's start)."""
+    idx = list(joints)
+    lo = model.q_lower[model.arm][idx] + LIMIT_MARGIN
+    hi = model.q_upper[model.arm][idx] - LIMIT_MARGIN
+    r_g0 = dmc_kinematics(model, np.asarray(q0_arm, dtype=float)).r_g_rel
+    q = np.asarray(q_start, dtype=float).copy()
+    out = np.zeros((len(positions), 7))
+    for k in range(len(positions)):
+        for _ in range(iterations):
+            K = dmc_kinematics(model, q)
+            e = K.ee_position(r_g0) - positions[k]
+            J = K.J_star[:, idx]
+            if axes is not None:
+                a, Ja = approach_axis(model, q)
+                e = np.concatenate([e, AXIS_WEIGHT * (a - axes[k])])
+                J = np.vstack([J, AXIS_WEIGHT * Ja[:, idx]])
+            step = J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(len(e)), -e)
+            q[idx] = np.clip(q[idx] + step, lo, hi)
+        out[k] = q
+    return out

@@ -32,6 +32,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dmc import _kernels
+from dmc.capture import (
+    FIXTURE_APPROACH_AXIS,
+    TargetMotion,
+    ee_axis_and_rate,
+    perpendicular_basis,
+    target_motion,
+)
 from dmc.collision import (
     CollisionModel,
     collision_model,
@@ -49,18 +56,23 @@ from dmc.errors import InfeasiblePlanError
 from dmc.kinematics import link_poses
 from dmc.model import ChaserModel
 from dmc.momentum import dmc_kinematics, kernel_constants
-from dmc.planner.guess import check_reachable, clear_reach_configuration, smooth_step
+from dmc.planner.guess import (
+    check_reachable,
+    clear_reach_configuration,
+    smooth_step,
+    track_path,
+)
 from dmc.planner.profiles import RateBasis
 from dmc.planner.scenario import Scenario, check_scenario
 from dmc.rollout import dmc_trajectory
 from dmc.rotations import wxyz_from_matrix
-from dmc.target import target_pose
 from dmc.trajectory import Trajectory
 
 Array = NDArray
 H_CS = 1e-30  # complex-step size
 EPS_SPEED = 1e-5  # [m/s] smoothing of |v| in the path length
 VEL_SCALE = 100.0  # eq. (6) residual is written in cm/s so SLSQP weighs it like mm
+ANG_SCALE = 100.0  # ω_h(t_f) = ω_t residual, [10 mrad/s], as the velocity's
 JOINT_MARGIN = 1e-4  # [rad] planned angles keep this far inside the limits
 #: torque and speed limits are planned at this fraction of their value, so that SLSQP's
 #: constraint tolerance (of the order of its ftol) cannot put a plan over the real limit
@@ -74,6 +86,13 @@ SCREEN_SAMPLES = 3
 LIMIT_SCREEN_RAD = 0.35  # [rad] joint-limit rows are constrained within this of the limit
 RATE_SCREEN = 1 / 3  # speed rows are constrained above this fraction of the limit
 GUESS_MARGIN_M = 0.02  # [m] the guess's reaching configuration keeps clearance + this
+#: a spinning target is met along its fixture's approach axis: the guess follows the axis,
+#: turning with the target, from CORRIDOR_BACK_M back, over the last CORRIDOR_FRACTION of t_f
+#: or while the target turns CORRIDOR_TURN_RAD, whichever is shorter (a grasp point near the
+#: edge of the workspace is within reach only near t_f)
+CORRIDOR_FRACTION = 0.3
+CORRIDOR_TURN_RAD = np.radians(15.0)
+CORRIDOR_BACK_M = 0.25
 
 
 class Evaluation(NamedTuple):
@@ -113,7 +132,8 @@ class Problem:
         collision: the pairs that must keep the clearance and their exact shapes (the checks).
         chains: the same with the arm's capsules as sphere chains (the optimizer's
             constraints; see ``dmc.collision``).
-        target_R, target_p: (3, 3), (3,) [m] the target frame in the inertial frame.
+        target_R, target_p: (3, 3), (3,) [m] the target frame in the inertial frame at t_f.
+        motion: the target's motion (``dmc.capture``; still unless the scenario spins it).
         active_items: (I, 2) the (optimizer sample, chain pair) combinations constrained (the
             rest were screened out as far away; the solve adds any that come close).
         clearance_pad: [m] added to the clearance at the samples, so that the motion between
@@ -137,12 +157,50 @@ class Problem:
     chains: CollisionModel
     target_R: Array
     target_p: Array
+    motion: TargetMotion
     active_items: Array = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
     clearance_pad: float = 1e-3
     frozen: tuple[int, ...] = ()
     limit_rows: Array | None = None
     _memo: dict = field(default_factory=dict, repr=False)  # last evaluations, by x
     _basis_memo: dict = field(default_factory=dict, repr=False)  # basis matrices, by grid
+
+    @property
+    def v_capture(self) -> Array:
+        """(3,) [m/s] the end-effector velocity eq. (6) asks for at t_f: the grasp point's
+        velocity plus ``v_final`` (exactly ``v_final`` for a still target)."""
+        return self.motion.capture_velocity(self.scenario.v_final)
+
+    def target_poses(self, t: Array) -> tuple[Array, Array]:
+        """(R (N, 3, 3), p (N, 3) [m]) of the target frame at times t (N,) [s] (cached)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        key = ("poses", t.tobytes())
+        if key not in self._basis_memo:
+            self._basis_memo[key] = self.motion.poses(t)
+        return self._basis_memo[key]
+
+    def capture_rows(
+        self, q_f: Array, dq_f: Array, Dq: Array | None = None, Ddq: Array | None = None
+    ) -> tuple[Array, Array | None]:
+        """Orientation at capture (``match_orientation``): the gripper's approach axis a at t_f
+        against the fixture's, as its components b1·a, b2·a across it (must be 0), and
+        (ω_h(t_f) - ω_t) [10 mrad/s] (must be 0). q_f, dq_f: (..., 7) final arm angles and
+        rates; with their derivatives Dq, Ddq (7, nx) by x also the (5, nx) Jacobian."""
+        b1, b2 = perpendicular_basis(self.motion.desired_axis)
+        Bm = np.vstack([b1, b2])
+        spin = self.motion.spin
+        if Dq is None or Ddq is None:
+            a, w = ee_axis_and_rate(self.model, q_f, dq_f)
+            rows = np.concatenate([a @ Bm.T, (w - spin) * ANG_SCALE], axis=-1)
+            return rows, None
+        Qc = q_f[None] + 1j * H_CS * np.eye(7)  # (7, 7)
+        a_c, w_c = ee_axis_and_rate(self.model, Qc, np.broadcast_to(dq_f, (7, 7)))
+        a, w = a_c[0].real, w_c[0].real
+        Da_q, Dw_q = (a_c.imag / H_CS).T, (w_c.imag / H_CS).T  # (3, 7)
+        Jw = ee_axis_and_rate(self.model, np.broadcast_to(q_f, (7, 7)), np.eye(7))[1].T
+        Da, Dw = Da_q @ Dq, Dw_q @ Dq + Jw @ Ddq
+        rows = np.concatenate([Bm @ a, (w - spin) * ANG_SCALE])
+        return rows, np.vstack([Bm @ Da, Dw * ANG_SCALE])
 
     def _basis_at(self, t: Array) -> tuple[Array, Array]:
         """(B(t), A(t)) of the rate basis at times t, computed once per grid."""
@@ -257,15 +315,20 @@ class Problem:
         J = np.einsum("nm,jk->njmk", A1, np.eye(7)) * SCALE["arm"]
         return J.reshape(len(self.t_opt), 7, -1)
 
-    def distances(self, q: Array, pairs: Array | None = None, chains: bool = False) -> Array:
-        """Signed distances (..., P) [m] at arm angles q (..., 7) (see ``dmc.collision``), of
-        the exact shapes or (``chains``) of the optimizer's sphere chains."""
+    def distances(
+        self, q: Array, t: Array, pairs: Array | None = None, chains: bool = False
+    ) -> Array:
+        """Signed distances (N, P) [m] at arm angles q (N, 7) at times t (N,) [s] (the target
+        where it then is; see ``dmc.collision``), of the exact shapes or (``chains``) of the
+        optimizer's sphere chains."""
         cm = self.chains if chains else self.collision
-        return signed_distances(cm, self.model, q, self.target_R, self.target_p, self.r_g0, pairs)
+        q = np.atleast_2d(q)
+        R_t, p_t = self.target_poses(t)
+        return signed_distances(cm, self.model, q, R_t, p_t, self.r_g0, pairs)
 
-    def chain_distances(self, q: Array, pairs: Array | None = None) -> Array:
+    def chain_distances(self, q: Array, t: Array, pairs: Array | None = None) -> Array:
         """:meth:`distances` of the optimizer's sphere chains."""
-        return self.distances(q, pairs, chains=True)
+        return self.distances(q, t, pairs, chains=True)
 
     def clearance_rows(self, q: Array, dqdx: Array | None) -> tuple[Array, Array | None]:
         """Clearance margins d - (clearance + pad) of the active items (sample, chain pair),
@@ -275,9 +338,8 @@ class Problem:
         if len(items) == 0:
             return np.zeros(0), None if dqdx is None else np.zeros((0, self.nx))
         margin = self.scenario.clearance + self.clearance_pad
-        D, G = sphere_distances(
-            self.chains, self.model, q, items, self.target_R, self.target_p, self.r_g0
-        )
+        R_t, p_t = self.target_poses(self.t_opt)
+        D, G = sphere_distances(self.chains, self.model, q, items, R_t, p_t, self.r_g0)
         if dqdx is None:
             return D - margin, None
         return D - margin, np.einsum("ij,ijx->ix", G, dqdx[items[:, 0]])
@@ -337,8 +399,10 @@ class Problem:
         obj = np.trapezoid(speed, t, axis=-1)
         p_f = K.ee_position(self.r_g0)[:, -1]
         eq = np.concatenate(
-            [p_f - np.asarray(s.target), (v[:, -1] - np.asarray(s.v_final)) * VEL_SCALE], axis=-1
+            [p_f - np.asarray(s.target), (v[:, -1] - self.v_capture) * VEL_SCALE], axis=-1
         )
+        if s.match_orientation:
+            eq = np.concatenate([eq, self.capture_rows(q[:, -1], dq[:, -1])[0]], axis=-1)
         B = X.shape[0]
         tau_n = tau.reshape(B, -1) / (s.tau_max * INNER)
         lo = model.q_lower[model.arm] + JOINT_MARGIN
@@ -394,10 +458,13 @@ class Problem:
         p_f = pf_c[0].real
         Dp = (pf_c.imag / H_CS).T  # (3, 7)
         Jp = np.einsum("aj,m->amj", Dp, A1[-1]).reshape(3, -1) * scale
-        eq = np.concatenate(
-            [p_f - np.asarray(s.target), (v[-1] - np.asarray(s.v_final)) * VEL_SCALE]
-        )
+        eq = np.concatenate([p_f - np.asarray(s.target), (v[-1] - self.v_capture) * VEL_SCALE])
         d_eq = np.vstack([Jp, Jv[-1] * VEL_SCALE])
+        if s.match_orientation:
+            Dq_f = np.einsum("m,jk->jmk", A1[-1], np.eye(7)).reshape(7, -1) * scale
+            Ddq_f = np.einsum("m,jk->jmk", B1[-1], np.eye(7)).reshape(7, -1) * scale
+            rows, jac = self.capture_rows(q[-1], dq[-1], Dq_f, Ddq_f)
+            eq, d_eq = np.concatenate([eq, rows]), np.vstack([d_eq, jac])
         Isp = model.wheel_spin_inertia
         tau_lim = s.tau_max * INNER
         tau = Isp * np.diff(u, axis=0) / s.dt / tau_lim
@@ -454,9 +521,12 @@ class Problem:
         d_obj = np.einsum("n,ni,nix->x", wts / speed, v, Dv)
         pf_c = K.ee_position(self.r_g0)[:, -1]  # (7, 3)
         eq = np.concatenate(
-            [pf_c[0].real - np.asarray(s.target), (v[-1] - np.asarray(s.v_final)) * VEL_SCALE]
+            [pf_c[0].real - np.asarray(s.target), (v[-1] - self.v_capture) * VEL_SCALE]
         )
         d_eq = np.vstack([(pf_c.imag / H_CS).T @ S[-1], Dv[-1] * VEL_SCALE])
+        if s.match_orientation:
+            rows, jac = self.capture_rows(q[-1], dq[-1], S[-1], Ddq[-1])
+            eq, d_eq = np.concatenate([eq, rows]), np.vstack([d_eq, jac])
         # torques (8) on the output samples: linear in the wheel-rate control points
         B_out = self._basis_at(self.t)[0][:, 1:]
         tau_lim = s.tau_max * INNER
@@ -540,16 +610,17 @@ class Problem:
             u, dq = self._wheel_case_rates(dmc_kinematics(model, q), B_t, blocks)
             q_rw = q0_rw + A_t @ blocks[0]  # exact integral of the wheel-rate spline
         traj = dmc_trajectory(model, self.t, q, dq, q_rw, u)
-        n = len(self.t)
         R_ee = link_poses(model, np.hstack([traj.q_arm, traj.q_rw])).R[:, model.ee_body]
+        R_t, p_t = self.target_poses(self.t)
+        g_pos, g_vel = self.motion.grasp(self.t)
         return replace(
             traj,
-            target_pos=np.tile(self.target_p, (n, 1)),
-            target_wxyz=np.tile(wxyz_from_matrix(self.target_R), (n, 1)),
-            grasp_pos=np.tile(self.target_p, (n, 1)),
-            grasp_vel=np.zeros((n, 3)),
+            target_pos=p_t,
+            target_wxyz=wxyz_from_matrix(R_t),
+            grasp_pos=g_pos,
+            grasp_vel=g_vel,
             ee_wxyz=wxyz_from_matrix(R_ee),
-            min_clearance=self.distances(traj.q_arm).min(axis=1),
+            min_clearance=self.distances(traj.q_arm, self.t).min(axis=1),
         )
 
     def rate_functions(self, x: Array) -> list:
@@ -610,7 +681,31 @@ def build_problem(
         joints = pivots
     elif frozen:
         joints = tuple(j for j in range(7) if j not in frozen)
-    reach = check_reachable(model, q0, np.asarray(s.target), joints)
+    motion = target_motion(s)
+    axis = motion.desired_axis if s.match_orientation else None
+    if s.match_orientation and len(joints) < 5:
+        moving = [j + 1 for j in joints]
+        raise InfeasiblePlanError(
+            "orientation",
+            float("nan"),  # refused before solving: no plan to measure
+            f"{s.case} moves only joints {moving}: {len(joints)} joint(s) place the grasp point "
+            f"(3 conditions) and cannot also align the gripper's approach axis (2 more); "
+            f"use C1, C2 or C4 to match the orientation",
+        )
+    v_cap = motion.capture_velocity(s.v_final)
+    twist = np.concatenate([v_cap, motion.spin])
+    if s.match_orientation and s.case == "C2" and np.any(twist != 0.0):
+        raise InfeasiblePlanError(
+            "orientation",
+            float("nan"),
+            "C2's arm rates are the pseudoinverse's, one for each wheel-rate vector: at t_f they "
+            "span only 3 of the 6 dimensions of the gripper's motion, so C2 cannot give the "
+            f"end effector both the velocity {np.round(v_cap, 5).tolist()} m/s and the turn "
+            f"rate {np.round(motion.spin, 5).tolist()} rad/s of the handle with its axis "
+            "aligned (11 conditions at t_f on 10 unknowns); use C1 or C4 (whose null-space "
+            "term frees the arm rates), or C2 without matching the orientation",
+        )
+    reach = check_reachable(model, q0, np.asarray(s.target), joints, axis)
     if s.case == "C1":
         t_opt = t
     else:
@@ -619,10 +714,9 @@ def build_problem(
     r_g0 = dmc_kinematics(model, q0).r_g_rel
     cm = collision_model(model, s.target_body)
     chains = collision_model(model, s.target_body, chains=True)
-    R_t, p_t = target_pose(np.asarray(s.target))
     prob = Problem(
         model, s, s.case, basis, t, t_opt, pivots, np.zeros(0), reach.q_arm, r_g0, cm, chains,
-        R_t, p_t,
+        motion.R_f, motion.p_f, motion,
     )  # fmt: skip
     prob.frozen = tuple(frozen) if s.case == "C1" else ()
     warm = (
@@ -639,7 +733,11 @@ def build_problem(
     if warm:
         prob.x0 = np.asarray(warm_start, dtype=float).copy()
     else:
-        path = flyable_path(prob) if s.avoid_collisions and s.case in ("C3", "C4") else None
+        path = None
+        if s.case == "C1" and prob.motion.spinning:
+            path = corridor_path(prob)
+        elif prob.motion.spinning or (s.avoid_collisions and s.case in ("C3", "C4")):
+            path = flyable_path(prob)
         prob.x0 = _initial_guess(prob, path)
     if s.avoid_collisions:
         prob.active_items = screen_items(prob, prob.x0)
@@ -683,9 +781,14 @@ def _clear_reach(prob: Problem) -> None:
         return sphere_distances(chains, model, q[None], all_pairs, R_t, p_t, r_g0)
 
     q0 = np.asarray(s.q0_arm, dtype=float)
-    clear = clear_reach_configuration(
-        model, q0, np.asarray(s.target), joints, at, (s.clearance + GUESS_MARGIN_M, s.clearance)
-    )
+    # a spinning target is met along its fixture's axis even when that is not required
+    aligned = (s.match_orientation or prob.motion.spinning) and len(joints) >= 5
+    axis = prob.motion.desired_axis if aligned else None
+    margins = (s.clearance + GUESS_MARGIN_M, s.clearance)
+    target = np.asarray(s.target)
+    clear = clear_reach_configuration(model, q0, target, joints, at, margins, axis=axis)
+    if clear is None and axis is not None and not s.match_orientation:
+        clear = clear_reach_configuration(model, q0, target, joints, at, margins)
     if clear is not None:  # else the optimizer starts from the plain reach and tries its best
         prob.q_reach = clear.q_arm
 
@@ -716,7 +819,7 @@ def check_grasp_point(model: ChaserModel, s: Scenario) -> None:
 def check_start_clearance(prob: Problem) -> None:
     """The start (t = 0) cannot move: refuse a start that already breaks the clearance."""
     s = prob.scenario
-    D = prob.distances(np.asarray(s.q0_arm, dtype=float))
+    D = prob.distances(np.asarray(s.q0_arm, dtype=float), 0.0)[0]
     k = int(np.argmin(D))
     if D[k] < s.clearance:
         a, b = prob.collision.pair_bodies[k]
@@ -732,7 +835,7 @@ def screen_items(prob: Problem, x: Array, keep: Array | None = None) -> Array:
     """(sample, chain pair) items to constrain: those within clearance + SCREEN_M along the
     motion of x on the optimizer grid, widened by SCREEN_SAMPLES samples either side (the
     motion changes while it is optimized), t = 0 excepted; joined with ``keep``."""
-    D = prob.chain_distances(prob.q_opt(x))  # (N, P)
+    D = prob.chain_distances(prob.q_opt(x), prob.t_opt)  # (N, P)
     near = D < prob.scenario.clearance + SCREEN_M
     wide = near.copy()
     for k in range(1, SCREEN_SAMPLES + 1):
@@ -785,6 +888,38 @@ def flyable_path(prob: Problem) -> tuple[Array, Array] | None:
     except InfeasiblePlanError:
         return None
     return res.trajectory.q_arm, res.trajectory.dq_arm
+
+
+def corridor_path(prob: Problem) -> tuple[Array, Array]:
+    """A joint path (q, dq) on the output samples that meets a spinning target as a pilot
+    would: a smooth joint motion to a point CORRIDOR_BACK_M back along the fixture's approach
+    axis shortly before t_f, then along that axis as it turns with the target, the
+    gripper pointing along it, to the grasp point at t_f (tracked by differential inverse
+    kinematics under DMC; see CORRIDOR_TURN_RAD)."""
+    s, model, t = prob.scenario, prob.model, prob.t
+    joints = (
+        prob.pivots
+        if prob.pivots is not None
+        else tuple(j for j in range(7) if j not in prob.frozen)
+    )
+    q0 = np.asarray(s.q0_arm, dtype=float)
+    R, p = prob.target_poses(t)
+    D = R @ FIXTURE_APPROACH_AXIS  # (N, 3)
+    rate = float(np.linalg.norm(prob.motion.spin))
+    span = min(CORRIDOR_FRACTION * s.t_f, CORRIDOR_TURN_RAD / rate if rate > 0 else np.inf)
+    k_c = min(int(np.searchsorted(t, s.t_f - span)), len(t) - 2)
+    tau = np.clip((t - t[k_c]) / (s.t_f - t[k_c]), 0.0, 1.0)
+    back = CORRIDOR_BACK_M * (1.0 - smooth_step(tau)[0])
+    pos = p - back[:, None] * D
+    axes = D if len(joints) >= 5 else None
+    # the corridor is tracked backwards from the clear reaching configuration at t_f, so the
+    # two phases meet on its branch of the inverse kinematics
+    back_axes = None if axes is None else axes[k_c:][::-1]
+    q = np.empty((len(t), 7))
+    q[k_c:] = track_path(model, prob.q_reach, q0, pos[k_c:][::-1], back_axes, joints)[::-1]
+    step, _ = smooth_step(np.clip(t[: k_c + 1] / t[k_c], 0.0, 1.0))
+    q[: k_c + 1] = q0 + np.outer(step, q[k_c] - q0)
+    return q, np.gradient(q, t, axis=0)
 
 
 def _frozen(prob: Problem) -> tuple[int, ...]:

@@ -34,6 +34,9 @@ LIMITS = {
     "clearance": (0.0, 0.5),  # m
 }
 
+VECTOR_FIELDS = ("target", "v_final", "q0_arm", "q0_rw", "target_spin")
+MAX_SPIN_DEG_S = 10.0  # [deg/s] |target_spin| (published capture planners handle up to this)
+
 PAPER_Q0_DEG = (-10.0, 20.0, 25.0, -35.0, -160.0, 30.0, 20.0)
 
 
@@ -57,6 +60,11 @@ class Scenario:
             grasp point ``target``.
         avoid_collisions: keep the clearance (default). ``False`` plans as the paper does,
             blind to the bodies' shapes (the clearance is still measured and reported).
+        target_spin: (3,) [rad/s] ω_t, the target's constant spin about its centre (inertial
+            frame, |ω_t| <= 10 deg/s; ``dmc.capture``). ``target`` is then the grasp point at
+            t_f and ``v_final`` the end-effector velocity relative to it.
+        match_orientation: at t_f align the gripper's approach axis with the grasp fixture's
+            and turn the end effector with the target (ω_h = ω_t).
     """
 
     case: str = "C2"
@@ -71,6 +79,8 @@ class Scenario:
     clearance: float = 0.05
     target_body: TargetBody = DEFAULT_TARGET_BODY
     avoid_collisions: bool = True
+    target_spin: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    match_orientation: bool = False
 
     @property
     def dt(self) -> float:
@@ -84,7 +94,7 @@ class Scenario:
     def to_dict(self) -> dict[str, Any]:
         """Plain-JSON form (lists of floats)."""
         d = asdict(self)
-        for k in ("target", "v_final", "q0_arm", "q0_rw"):
+        for k in VECTOR_FIELDS:
             d[k] = [float(x) for x in d[k]]
         d["target_body"] = self.target_body.to_list()
         return d
@@ -100,7 +110,7 @@ class Scenario:
             raise InputError("scenario", f"unknown keys {unknown}; allowed: {sorted(known)}")
         kw: dict[str, Any] = {}
         for k, v in d.items():
-            if k in ("target", "v_final", "q0_arm", "q0_rw"):
+            if k in VECTOR_FIELDS:
                 if not isinstance(v, list | tuple):
                     raise InputError(k, f"expected a list of numbers, got {v!r}")
                 kw[k] = tuple(_num(k, x) for x in v)
@@ -112,7 +122,7 @@ class Scenario:
                 kw[k] = str(v)
             elif k == "target_body":
                 kw[k] = TargetBody.from_list(v)
-            elif k == "avoid_collisions":
+            elif k in ("avoid_collisions", "match_orientation"):
                 if not isinstance(v, bool):
                     raise InputError(k, f"expected true or false, got {v!r}")
                 kw[k] = v
@@ -140,6 +150,30 @@ def _vec(name: str, v: Any, n: int, lo: float | None = None, hi: float | None = 
         raise InputError(name, f"{a.tolist()} is outside the allowed range [{lo}, {hi}] per axis")
 
 
+def check_spin(spin: Any) -> None:
+    """Refuse a spin that is not three finite numbers of magnitude <= MAX_SPIN_DEG_S."""
+    a = np.asarray(spin, dtype=float) if _all_numbers(spin) else None
+    if a is None or a.shape != (3,):
+        raise InputError("target_spin", f"expected 3 numbers [rad/s], got {spin!r}")
+    deg = np.degrees(a)
+    if not np.all(np.isfinite(a)):
+        raise InputError("target_spin", f"must be finite, got {deg.tolist()} deg/s")
+    rate = float(np.linalg.norm(deg))
+    if rate > MAX_SPIN_DEG_S * (1 + 1e-12):
+        raise InputError(
+            "target_spin",
+            f"{np.round(deg, 4).tolist()} deg/s turns at {rate:.4g} deg/s, outside the allowed "
+            f"range [0, {MAX_SPIN_DEG_S:g}] deg/s",
+        )
+
+
+def _all_numbers(v: Any) -> bool:
+    try:
+        return all(isinstance(x, int | float | np.floating) and not isinstance(x, bool) for x in v)
+    except TypeError:
+        return False
+
+
 def check_scenario(s: Scenario, model: ChaserModel) -> Scenario:
     """Validate every field; raise :class:`InputError` naming the field, value and range."""
     if s.case not in CASES:
@@ -158,8 +192,10 @@ def check_scenario(s: Scenario, model: ChaserModel) -> Scenario:
         lo, hi = LIMITS[name]
         if not isinstance(val, int) or not lo <= val <= hi:
             raise InputError(name, f"{val!r} must be an integer in [{lo}, {hi}]")
-    if not isinstance(s.avoid_collisions, bool):
-        raise InputError("avoid_collisions", f"expected True or False, got {s.avoid_collisions!r}")
+    for name in ("avoid_collisions", "match_orientation"):
+        if not isinstance(getattr(s, name), bool):
+            raise InputError(name, f"expected True or False, got {getattr(s, name)!r}")
+    check_spin(s.target_spin)
     if not isinstance(s.target_body, TargetBody):
         raise InputError(
             "target_body", f"expected a TargetBody, got {type(s.target_body).__name__}"

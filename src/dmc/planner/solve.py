@@ -1,7 +1,9 @@
 """Solve a built :class:`~dmc.planner.problem.Problem` with SLSQP and check the result.
 
 A solution is accepted only if its rollout on the output samples meets every constraint:
-final position within 1 mm (eq. 5), final velocity within 1e-4 m/s (eq. 6), joints inside their
+final position within 1 mm (eq. 5), final velocity within 1e-4 m/s (eq. 6; relative to a spinning
+target's grasp point), with ``match_orientation`` the gripper's axis within 0.5 deg of the
+fixture's and its angular velocity within 1e-4 rad/s of the target's, joints inside their
 limits (eq. 7), |τ_r| <= τ_max (eq. 8), joint and wheel speeds within the URDF's limits, and,
 on a grid ten times denser than the optimizer's samples, the clearance between every pair of
 bodies (within 0.5 mm). Otherwise :class:`InfeasiblePlanError` says which constraint failed and
@@ -23,6 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize
 
+from dmc.capture import ANG_RATE_TOL, AXIS_TOL_DEG
 from dmc.collision import Clearance, least_clearance
 from dmc.errors import CancelledError, InfeasiblePlanError
 from dmc.metrics import Metrics, plan_metrics
@@ -210,7 +213,7 @@ def solve(
 def dense_clearance(problem: Problem, x: NDArray) -> Clearance:
     """The least clearance of x's motion on a grid DENSE times finer than the optimizer's."""
     t = np.linspace(0.0, problem.scenario.t_f, DENSE * (len(problem.t_opt) - 1) + 1)
-    return least_clearance(problem.collision, t, problem.distances(problem.q_opt(x, t)))
+    return least_clearance(problem.collision, t, problem.distances(problem.q_opt(x, t), t))
 
 
 def _refine(problem: Problem, x: NDArray, dense: Clearance) -> bool:
@@ -312,6 +315,18 @@ def check_feasible(problem: Problem, traj: Trajectory, m: Metrics, report: Solve
             m.final_velocity_error_mps,
             f"the final end-effector velocity misses the requested one by "
             f"{m.final_velocity_error_mps:.3g} m/s (tolerance {VEL_TOL:g} m/s){hint}",
+            report,
+        )
+    if s.match_orientation and (
+        m.capture_axis_error_deg > AXIS_TOL_DEG or m.capture_rel_angular_speed_radps > ANG_RATE_TOL
+    ):
+        raise InfeasiblePlanError(
+            "orientation",
+            m.capture_axis_error_deg,
+            f"at t_f the gripper's approach axis is {m.capture_axis_error_deg:.3g} deg from the "
+            f"fixture's (tolerance {AXIS_TOL_DEG:g} deg) and it turns "
+            f"{m.capture_rel_angular_speed_radps:.3g} rad/s relative to the target (tolerance "
+            f"{ANG_RATE_TOL:g} rad/s){hint}",
             report,
         )
 
