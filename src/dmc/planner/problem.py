@@ -734,8 +734,8 @@ def build_problem(
         prob.x0 = np.asarray(warm_start, dtype=float).copy()
     else:
         path = None
-        if s.case == "C1" and prob.motion.spinning:
-            path = corridor_path(prob)
+        if s.case in ("C1", "C4") and prob.motion.spinning:
+            path = corridor_path(prob)  # C4 follows any joint path: no C1 solve needed
         elif prob.motion.spinning or (s.avoid_collisions and s.case in ("C3", "C4")):
             path = flyable_path(prob)
         prob.x0 = _initial_guess(prob, path)
