@@ -18,6 +18,7 @@ CHART_TITLES = {
     "attitude": "Base attitude",
     "momentum": "Momentum split",
     "clearance": "Clearance",
+    "capture": "Capture",
 }
 
 

@@ -13,7 +13,7 @@ import viser
 
 from app.figures import CHART_TITLES, placeholder
 from dmc import LIMITS, InputError, Scenario
-from dmc.planner.scenario import CASE_DESCRIPTIONS, CASES
+from dmc.planner.scenario import CASE_DESCRIPTIONS, CASES, MAX_SPIN_DEG_S
 
 SPEEDS = ("×1", "×2", "×5", "×10", "×20", "×50", "×100")
 
@@ -40,6 +40,36 @@ def input_values(s: Scenario) -> dict[str, float]:
         v = getattr(s, field)
         out[key] = float(v[idx] if idx is not None else v)
     return out
+
+
+def spin_rate_and_axis(
+    s: Scenario, axis_if_still: tuple[float, float, float] = (0.0, 0.0, 1.0)
+) -> tuple[float, tuple[float, float, float]]:
+    """(rate [deg/s], unit axis) of a scenario's target spin (``axis_if_still`` when it does
+    not spin)."""
+    w = [float(x) for x in s.target_spin]
+    n = math.sqrt(sum(x * x for x in w))
+    if n == 0.0:
+        return 0.0, axis_if_still
+    return math.degrees(n), (w[0] / n, w[1] / n, w[2] / n)
+
+
+def spin_from_inputs(rate_deg_s: float, axis: tuple[float, ...]) -> tuple[float, float, float]:
+    """The scenario's target_spin [rad/s] from the spin inputs; refuses (naming the input) a
+    rate out of range or a zero axis."""
+    if not math.isfinite(rate_deg_s) or not 0.0 <= rate_deg_s <= MAX_SPIN_DEG_S + 1e-12:
+        raise InputError(
+            "target spin",
+            f"{rate_deg_s:g} deg/s is outside the allowed range [0, {MAX_SPIN_DEG_S:g}] deg/s",
+        )
+    if rate_deg_s == 0.0:
+        return (0.0, 0.0, 0.0)
+    n = math.sqrt(sum(float(a) ** 2 for a in axis))
+    if not math.isfinite(n) or n < 1e-6:
+        raise InputError("spin axis", f"{list(axis)} has no direction: give a non-zero axis")
+    w = math.radians(rate_deg_s) / n
+    x, y, z = (float(a) * w for a in axis)
+    return (x, y, z)
 
 
 def check_inputs(values: dict[str, float]) -> None:
@@ -77,6 +107,29 @@ class Panels:
                     initial[key],
                     hint=f"allowed {lo:g} ... {hi:g} {unit}",
                 )
+            rate, axis = spin_rate_and_axis(scenario)
+            self.spin_rate = gui.add_slider(
+                "target spin [deg/s]",
+                0.0,
+                MAX_SPIN_DEG_S,
+                0.1,
+                rate,
+                hint=f"the target's tumble rate about its centre, 0 ... {MAX_SPIN_DEG_S:g} deg/s",
+            )
+            self.spin_axis = gui.add_vector3(
+                "spin axis [-]",
+                axis,
+                min=(-1.0, -1.0, -1.0),
+                max=(1.0, 1.0, 1.0),
+                step=0.01,
+                hint="direction of the spin, inertial frame (normalised; not all zero)",
+            )
+            self.match = gui.add_checkbox(
+                "Match orientation at capture",
+                scenario.match_orientation,
+                hint="gripper axis along the handle's approach axis at t_f, turning with the "
+                "target (C1, C4)",
+            )
             self.input_msg = gui.add_markdown("")
             self.presets = gui.add_button_group("Presets", ("Paper scenario", "Reset to last plan"))
         with gui.add_folder("Solver"):
@@ -156,6 +209,15 @@ def results_markdown(result: dict[str, Any] | None, stale_reason: str | None) ->
         f"{m['max_abs_wheel_rate_radps']:.3g} rad/s |",
         f"| Δt of the sums | {m['sample_dt_s']:g} s |",
     ]
+    rate, _ = spin_rate_and_axis(s)
+    if "capture_rel_speed_mps" in m:
+        what = f"target spinning {rate:.3g} deg/s" if rate else "target still"
+        rows += [
+            f"| capture ({what}) | speed rel. to handle {m['capture_rel_speed_mps'] * 1e3:.2f}"
+            f" mm/s, turn rate rel. {m['capture_rel_angular_speed_radps']:.1e} rad/s |",
+            f"| gripper axis at capture | {m['capture_axis_error_deg']:.2f}° from the handle's"
+            f"{' (matched)' if s.match_orientation else ''} |",
+        ]
     return warn + "\n".join(rows)
 
 

@@ -29,6 +29,7 @@ COLORS = {
     "stripe": (250, 250, 250),
     "target": (205, 210, 220),
     "path": (255, 196, 0),
+    "grasp_path": (150, 110, 255),  # where a spinning target's grasp point travels
     "ghost": (235, 90, 90),
     "v_des": (60, 200, 90),
     "v_got": (230, 60, 160),
@@ -70,6 +71,23 @@ def _interp(traj: Trajectory, t: float) -> tuple[np.ndarray, np.ndarray, np.ndar
     p = traj.base_pos[i] * (1 - a) + traj.base_pos[i + 1] * a
     j = i if a < 0.5 else i + 1
     return q, p, matrix_from_wxyz(traj.base_wxyz[j])
+
+
+def _target_at(traj: Trajectory, t: float) -> tuple[tuple, tuple] | None:
+    """(position, wxyz) of the target frame at time t from the plan's samples (linear and
+    spherical-linear interpolation), or None when the plan has no target columns."""
+    if traj.target_pos is None or traj.target_wxyz is None:
+        return None
+    t = float(np.clip(t, 0.0, traj.t[-1]))
+    i = min(int(t / traj.dt), traj.n - 2)
+    a = (t - traj.t[i]) / traj.dt
+    p = traj.target_pos[i] * (1 - a) + traj.target_pos[i + 1] * a
+    q0, q1 = traj.target_wxyz[i], traj.target_wxyz[i + 1]
+    if float(q0 @ q1) < 0.0:
+        q1 = -q1
+    q = q0 * (1 - a) + q1 * a  # nlerp: the samples are at most a few degrees apart
+    q = q / np.linalg.norm(q)
+    return tuple(float(x) for x in p), tuple(float(x) for x in q)
 
 
 class ChaserScene:
@@ -125,6 +143,7 @@ class ChaserScene:
             "/target_gizmo", scale=0.7, disable_rotations=True, depth_test=False
         )
         self.path: viser.SceneNodeHandle | None = None
+        self.grasp_path: viser.SceneNodeHandle | None = None
         self.ghost_path: viser.SceneNodeHandle | None = None
         self.arrows: viser.SceneNodeHandle | None = None
         self.compare_paths: dict[str, viser.SceneNodeHandle] = {}
@@ -179,7 +198,21 @@ class ChaserScene:
         pts = traj.ee_pos
         tip = pts[-1]
         v_des = V_SCALE * np.asarray(v_final)
+        g = traj.grasp_pos
+        moving = g is not None and bool(np.abs(g - g[-1]).max() > 1e-6)
         with self.client.atomic():
+            if self.grasp_path is not None:
+                self.grasp_path.remove()
+                self.grasp_path = None
+            if moving:  # a spinning target: where its grasp point travels until capture
+                assert g is not None
+                self.grasp_path = sc.add_line_segments(
+                    "/paths/grasp",
+                    np.stack([g[:-1], g[1:]], axis=1),
+                    COLORS["grasp_path"],
+                    thickness=3.0,
+                    thickness_units="screen",
+                )
             self.path = sc.add_line_segments(
                 "/paths/plan",
                 np.stack([pts[:-1], pts[1:]], axis=1),
@@ -257,7 +290,10 @@ class ChaserScene:
             ghost = link_poses(self.model, gq, gR, gp)
         wxyz = wxyz_from_matrix(poses.R)
         k = round(float(np.clip(t, 0.0, self.traj.t[-1])) / self.traj.dt)
+        target = _target_at(self.traj, t)
         with self.client.atomic():
+            if target is not None:  # the target turns during playback (a spinning one)
+                self.target.position, self.target.wxyz = target
             for b, h in self._nodes.items():
                 h.position = tuple(poses.p[b])
                 h.wxyz = tuple(wxyz[b])

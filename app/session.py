@@ -23,6 +23,8 @@ from app.panels import (
     compare_markdown,
     input_values,
     results_markdown,
+    spin_from_inputs,
+    spin_rate_and_axis,
 )
 from app.presentation import STYLE, Presentation
 from app.scene import ChaserScene
@@ -107,6 +109,8 @@ class Session:
         for key, h in ui.inputs.items():
             h.on_update(lambda ev, k=key: self._on_input(k))
         ui.case.on_update(lambda ev: self._on_input("case"))
+        for h in (ui.spin_rate, ui.spin_axis, ui.match):
+            h.on_update(lambda ev: self._on_input("spin"))
         ui.presets.on_click(lambda ev: self._on_preset(ev.target.value))
         ui.cancel_btn.on_click(lambda ev: self.cancel())
         ui.time.on_update(self._on_scrub)
@@ -134,6 +138,10 @@ class Session:
             tau_max=vals["tau"],
             t_f=vals["tf"],
             clearance=vals["clr"],
+            target_spin=spin_from_inputs(
+                float(self.ui.spin_rate.value), tuple(self.ui.spin_axis.value)
+            ),
+            match_orientation=bool(self.ui.match.value),
         )
 
     def _on_input(self, key: str) -> None:
@@ -174,6 +182,10 @@ class Session:
                 lo, hi = INPUTS[key][3], INPUTS[key][4]
                 self.ui.inputs[key].value = min(max(v, lo), hi)
             self.ui.case.value = s.case
+            rate, axis = spin_rate_and_axis(s, tuple(self.ui.spin_axis.value))
+            self.ui.spin_rate.value = rate
+            self.ui.spin_axis.value = axis
+            self.ui.match.value = s.match_orientation
             self.ui.case_help.content = f"<small>{CASE_DESCRIPTIONS[s.case]}</small>"
         finally:
             self._quiet -= 1

@@ -1,5 +1,6 @@
-"""Presentation: the guided tour of the paper's scenario (C1, then C2, then C3, then what the
-plans keep), driving the camera, the presentation chart and a caption at every step.
+"""Presentation: the guided tour of the paper's scenario (C1, then C2, then C3, what the plans
+keep, a tumbling target), driving the camera, the presentation chart and a caption at every
+step.
 
 The tour runs on its own thread and takes commands from the presentation panel's buttons (and
 so from the arrow keys, Space and Escape): "next", "back", "pause" (toggles) and "exit".
@@ -38,6 +39,13 @@ class Step:
     view: tuple
     title: str
     text: str
+    changes: tuple = ()  # (field, value) pairs on top of the paper's scenario
+
+    def scenario(self):
+        """The scenario this step plans (None: keep the plan shown)."""
+        if self.case is None:
+            return None
+        return PAPER_SCENARIO.with_(case=self.case, **dict(self.changes))
 
 
 STEPS = (
@@ -71,6 +79,15 @@ STEPS = (
         "Flyable",
         "No part of the arm comes closer than the clearance to the chaser's body or the "
         "target: the distances stay above the dashed margin.",
+    ),
+    Step(
+        "C1",
+        "capture",
+        VIEWS[2],
+        "A tumbling target",
+        "The target spins at 2 deg/s. The gripper meets the turning handle aligned with it, "
+        "turning with it, at the requested relative speed (violet: the handle's path).",
+        (("target_spin", (0.0, 0.0, math.radians(2.0))), ("match_orientation", True)),
     ),
     Step(
         None,
@@ -124,7 +141,7 @@ class Tour:
             self.index = i
             step = STEPS[i]
             s.show_caption(f"Step {i + 1} of {len(STEPS)}: {step.title}", step.text)
-            want = PAPER_SCENARIO.with_(case=step.case) if step.case else None
+            want = step.scenario()
             if (want is not None and s.scenario != want) or s.traj is None:
                 n = s.plans_shown
                 s.apply_scenario(want or PAPER_SCENARIO)

@@ -258,7 +258,7 @@ def test_presentation_layout_on_a_projector_and_the_tour_keys(browser, dash):
     session = dash.sessions[cid]
     page.get_by_text("Presentation", exact=True).first.click()
     page.get_by_role("button", name="Guided tour: C1, then C2, then C3").click()
-    page.get_by_text("Step 1 of 5").first.wait_for(timeout=30_000)
+    page.get_by_text("Step 1 of 6").first.wait_for(timeout=30_000)
     _wait(lambda: session.result["scenario"]["case"] == "C1", what="the tour's C1 plan")
     _wait(lambda: session.presentation.chart == "joint_rates", what="the tour's chart")
     assert session.ui.present.value and not session.scene.gizmo.visible
@@ -268,7 +268,7 @@ def test_presentation_layout_on_a_projector_and_the_tour_keys(browser, dash):
     assert m["chart_width"] >= 0.5 * m["window_width"], m
     assert m["n_text"] >= 3 and m["min_text"] >= 18, m
     assert m["n_chart_text"] >= 10 and m["min_chart_text"] >= 16, m
-    assert "Step 1 of 5" in m["caption"]
+    assert "Step 1 of 6" in m["caption"]
     _shot(page, "06_presentation")
     # the control panel is behind one button: its inputs are not on screen
     assert not page.get_by_text("grasp z").first.is_visible()
@@ -276,11 +276,11 @@ def test_presentation_layout_on_a_projector_and_the_tour_keys(browser, dash):
     _wait(lambda: session.tour.paused, what="the pause")
     assert not session.ui.playing.value
     page.keyboard.press("ArrowRight")  # next step: C2 and the torque chart
-    page.get_by_text("Step 2 of 5").first.wait_for(timeout=30_000)
+    page.get_by_text("Step 2 of 6").first.wait_for(timeout=30_000)
     _wait(lambda: session.result["scenario"]["case"] == "C2", timeout=90, what="C2 plan")
     _wait(lambda: session.presentation.chart == "torque", what="the torque chart")
     page.keyboard.press("ArrowLeft")  # back to step 1
-    page.get_by_text("Step 1 of 5").first.wait_for(timeout=30_000)
+    page.get_by_text("Step 1 of 6").first.wait_for(timeout=30_000)
     page.keyboard.press("Escape")  # leave the presentation
     _wait(lambda: session.presentation is None, what="leaving the presentation")
     _wait(lambda: not session.tour.running, what="the tour to stop")
@@ -395,4 +395,45 @@ def test_sweep_panel_fills_a_map_on_the_pool_and_loads_a_cell(browser, dash):
         assert session.result["metrics"]["path_length_m"] == pytest.approx(
             rec["path_length_m"], rel=0.05
         )
+    page.close()
+
+
+def test_tumbling_target_through_the_gui(browser, dash):
+    """Spin inputs and the orientation toggle plan a capture of the turning handle: the
+    target turns during playback, the grasp point's path is drawn, the Capture chart and
+    the Results say how the gripper met the handle."""
+    import math
+
+    page, session = _open(browser, dash)
+    page.get_by_role("combobox", name="Case").click()
+    page.get_by_role("option", name="C1").click()
+    page.get_by_text("Match orientation at capture").first.click()
+    set_number(page, "target spin", 2)
+    _wait(
+        lambda: (
+            session.result["scenario"]["case"] == "C1"
+            and session.result["scenario"]["match_orientation"]
+            and session.result["scenario"]["target_spin"][2] == pytest.approx(math.radians(2))
+        ),
+        timeout=120,
+        what="the C1 capture of a target spinning at 2 deg/s",
+    )
+    m = session.result["metrics"]
+    assert m["capture_axis_error_deg"] < 0.5 and m["capture_rel_angular_speed_radps"] < 1e-4
+    page.get_by_text("target spinning 2 deg/s").first.wait_for(timeout=20_000)
+    assert session.scene.grasp_path is not None
+    session.ui.playing.value = False
+    poses = []
+    for t in (0.0, 50.0):
+        session.ui.time.value = t
+        _wait(lambda tt=t: abs(session.t - tt) < 1e-9, what=f"the scrub to {t} s")
+        time.sleep(0.3)
+        poses.append(tuple(session.scene.target.wxyz))
+    angle = 2 * math.degrees(
+        math.acos(min(1.0, abs(float(np.dot(np.asarray(poses[0]), np.asarray(poses[1]))))))
+    )
+    assert angle == pytest.approx(100.0, abs=1.5)  # 2 deg/s for 50 s
+    page.get_by_text("Capture", exact=True).first.click()
+    page.get_by_text("distance gripper-handle").first.wait_for(timeout=20_000)
+    _shot(page, "10_tumbling_capture")
     page.close()

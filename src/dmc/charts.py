@@ -303,6 +303,51 @@ def clearance(model: ChaserModel, plans: Plans, scenario: Scenario) -> go.Figure
     return _layout(fig, "Clearance: least distance between bodies that may not touch", 360)
 
 
+def capture(plans: Plans, scenario: Scenario, overlay: bool = False) -> go.Figure:
+    """Gripper and handle over time: their distance |r_h - r_grasp| [m] and relative speed
+    |v_h - v_grasp| [m/s] (the grasp point turns with a spinning target; ``dmc.capture``);
+    ``overlay``: the distance only, on one axes."""
+    motion = target_motion(scenario)
+    rows = 1 if overlay else 2
+    fig = make_subplots(rows=rows, cols=1, shared_xaxes=True, vertical_spacing=0.08)
+    for i, (label, tr) in enumerate(plans.items()):
+        g_pos, g_vel = (
+            (tr.grasp_pos, tr.grasp_vel)
+            if tr.grasp_pos is not None and tr.grasp_vel is not None
+            else motion.grasp(tr.t)
+        )
+        name = f"{label} " if len(plans) > 1 else ""
+        color = _color(label, i)
+        fig.add_trace(
+            go.Scatter(
+                x=tr.t,
+                y=np.linalg.norm(tr.ee_pos - g_pos, axis=1),
+                name=f"{name}distance gripper-handle",
+                line={"color": color, "width": 2},
+            ),
+            row=1,
+            col=1,
+        )
+        if not overlay:
+            fig.add_trace(
+                go.Scatter(
+                    x=tr.t,
+                    y=np.linalg.norm(tr.ee_vel - g_vel, axis=1),
+                    name=f"{name}relative speed",
+                    line={"color": color, "width": 2, "dash": "dot"},
+                ),
+                row=2,
+                col=1,
+            )
+    fig.update_yaxes(title_text="distance [m]", row=1, col=1)
+    if not overlay:
+        fig.update_yaxes(title_text="rel. speed [m/s]", row=2, col=1)
+    fig.update_xaxes(title_text="t [s]", row=rows, col=1)
+    spin = np.degrees(np.linalg.norm(motion.spin))
+    what = f"target spinning at {spin:.3g} deg/s" if spin > 0 else "target still"
+    return _layout(fig, f"Capture: gripper and handle ({what})", 420)
+
+
 def all_figures(
     model: ChaserModel, plans: Plans, scenario: Scenario, ghosts: Plans | None = None
 ) -> dict[str, go.Figure]:
@@ -315,4 +360,5 @@ def all_figures(
         "attitude": base_attitude(model, plans, ghosts),
         "momentum": momentum_split(model, plans),
         "clearance": clearance(model, plans, scenario),
+        "capture": capture(plans, scenario),
     }
