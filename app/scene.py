@@ -7,17 +7,15 @@ from the library's forward kinematics (``dmc.kinematics.link_poses``).
 from __future__ import annotations
 
 import math
-from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 import trimesh
 import viser
 
 from dmc import ChaserModel, Trajectory
+from dmc.body_meshes import body_mesh
 from dmc.geometry import primitive_trimesh
 from dmc.kinematics import link_poses
-from dmc.model import ASSETS_DIR
 from dmc.rotations import matrix_from_wxyz, wxyz_from_matrix
 from dmc.target import DEFAULT_TARGET_BODY, TargetBody, target_pose
 
@@ -42,10 +40,11 @@ COLORS = {
 V_SCALE = 100.0  # velocity arrows: 1 m/s drawn as 100 m
 
 
-@lru_cache(maxsize=32)
-def _mesh(rel: str) -> tuple[np.ndarray, np.ndarray]:
-    m = trimesh.load(Path(ASSETS_DIR) / rel, force="mesh")
-    assert isinstance(m, trimesh.Trimesh)
+def _mesh(model: ChaserModel, b: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """(vertices, faces) of body b (``dmc.body_meshes``), or None if it has nothing to draw."""
+    m = body_mesh(model, b)
+    if m is None:
+        return None
     return np.asarray(m.vertices, dtype=np.float32), np.asarray(m.faces, dtype=np.int32)
 
 
@@ -98,12 +97,13 @@ class ChaserScene:
         self.model = model
         sc = client.scene
         sc.set_up_direction("+z")
-        self._bodies = [b for b in range(model.nb) if model.visual_mesh[b]]
+        shapes = {b: _mesh(model, b) for b in range(model.nb)}
+        self._bodies = [b for b, m in shapes.items() if m is not None]
         self._nodes: dict[int, viser.SceneNodeHandle] = {}
         self._ghost: dict[int, viser.SceneNodeHandle] = {}
         for b in self._bodies:
             name = model.body_names[b]
-            v, f = _mesh(model.visual_mesh[b])
+            v, f = shapes[b]  # type: ignore[misc]
             kind = "wheel" if name.startswith("rw") else name if name in COLORS else "link"
             opacity = 0.33 if name == "base" else None
             self._nodes[b] = sc.add_mesh_simple(
@@ -127,7 +127,7 @@ class ChaserScene:
                 self._ghost[b] = sc.add_mesh_simple(
                     f"/ghost/{name}", v, f, color=COLORS["ghost"], opacity=0.5, visible=False
                 )
-        bv, bf = _mesh(model.visual_mesh[0])
+        bv, bf = shapes[0]  # type: ignore[misc]
         self._ghost[0] = sc.add_mesh_simple(
             "/ghost/base", bv, bf, color=COLORS["ghost"], wireframe=True, visible=False
         )

@@ -182,7 +182,8 @@ class Session:
                 lo, hi = INPUTS[key][3], INPUTS[key][4]
                 self.ui.inputs[key].value = min(max(v, lo), hi)
             self.ui.case.value = s.case
-            rate, axis = spin_rate_and_axis(s, tuple(self.ui.spin_axis.value))
+            ax = tuple(float(a) for a in self.ui.spin_axis.value)
+            rate, axis = spin_rate_and_axis(s, (ax[0], ax[1], ax[2]))
             self.ui.spin_rate.value = rate
             self.ui.spin_axis.value = axis
             self.ui.match.value = s.match_orientation

@@ -161,3 +161,25 @@ def test_urdf_option_records_the_robot_and_refuses_a_broken_one(tmp_path):
     r = run("plan", "--urdf", str(broken), "--out", str(tmp_path / "b.csv"))
     assert r.returncode == 2 and "not well-formed XML" in r.stderr
     assert not (tmp_path / "b.csv").exists()
+
+
+def test_reproduce_for_another_description_without_meshes(tmp_path):
+    """dmc reproduce --urdf: the report says which chaser it is for; a description with no
+    meshes at all plans the same (its bodies are drawn from their shapes)."""
+    import hashlib
+    import re
+
+    from dmc.model import DEFAULT_URDF
+
+    bare = tmp_path / "bare.urdf"
+    bare.write_text(re.sub(r"<visual>.*?</visual>", "", DEFAULT_URDF.read_text(), flags=re.S))
+    r = run("reproduce", "--urdf", str(bare), "--out", str(tmp_path / "rep"))
+    assert r.returncode == 0, r.stderr
+    page = (tmp_path / "rep" / "report.html").read_text()
+    assert "bare.urdf" in page and hashlib.sha256(bare.read_bytes()).hexdigest()[:16] in page
+    side = json.loads((tmp_path / "rep" / "paper_C2.json").read_text())
+    assert side["urdf_name"] == "bare.urdf"
+    r = run("replay", str(tmp_path / "rep" / "paper_C1.csv"), "--out", str(tmp_path / "r.html"))
+    assert r.returncode == 0, r.stderr
+    r = run("reproduce", "--urdf", str(tmp_path / "nope.urdf"), "--out", str(tmp_path / "x"))
+    assert r.returncode == 2 and "not found" in r.stderr

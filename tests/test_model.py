@@ -109,6 +109,49 @@ def _write(tmp_path: Path, text: str) -> Path:
         (lambda t: t.replace('name="arm_joint7"', 'name="wrist"'), "arm_joint7"),
         (lambda t: t.replace('ixx="1.22"', 'ixx="abc"'), "not numeric"),
         (lambda t: t.replace('<link name="base">', '<link name="bus">'), "root link 'base'"),
+        # the list of issue 9: each refused with the element and the reason
+        (
+            lambda t: re.sub(
+                r'<joint name="rw_joint3".*?</joint>|<link name="rw3">.*?</link>', "", t, flags=re.S
+            ),
+            r"contract joints missing: \['rw_joint3'\]",
+        ),
+        (
+            lambda t: t.replace(
+                '<origin xyz="0.45 0.6 0.0" rpy="0 0 0"/><axis xyz="1 0 0"/>',
+                '<origin xyz="0.45 0.6 0.0" rpy="0 0 0"/><axis xyz="2 0 0"/>',
+            ),
+            r"joint 'rw_joint1' <axis xyz='2 0 0'>: not a unit vector \(norm 2\)",
+        ),
+        (
+            lambda t: t.replace(
+                '<axis xyz="0 0 1"/>\n    <limit effort="0.2"',
+                '<axis xyz="1 0 0"/>\n    <limit effort="0.2"',
+            ),
+            "wheel axes .* are not three independent directions",
+        ),
+        (
+            lambda t: t.replace('ixx="1.22"', 'ixx="-1.22"'),
+            "link 'link1': inertia is not positive definite",
+        ),
+        (
+            lambda t: t.replace(
+                'lower="-2.094395" upper="2.094395"', 'lower="2.094395" upper="-2.094395"', 1
+            ),
+            "joint 'arm_joint2' <limit lower='2.094395' upper='-2.094395'>: lower must be below",
+        ),
+        (
+            lambda t: t.replace('filename="meshes/link1.stl"', 'filename="../../etc/passwd"'),
+            "link 'link1' <mesh filename='../../etc/passwd'>: the path leaves the URDF's folder",
+        ),
+        (
+            lambda t: t.replace('filename="meshes/link1.stl"', 'filename="/etc/passwd"'),
+            "link 'link1' .*leaves the URDF's folder",
+        ),
+        (
+            lambda t: t.replace('filename="meshes/link1.stl"', 'filename="package://x/l1.stl"'),
+            "link 'link1' <mesh .*URIs are not resolved",
+        ),
     ],
 )
 def test_malformed_urdf_errors(tmp_path, edit, message):
@@ -120,3 +163,50 @@ def test_malformed_urdf_errors(tmp_path, edit, message):
 def test_missing_urdf(tmp_path):
     with pytest.raises(ModelError, match="not found"):
         ChaserModel.from_urdf(tmp_path / "nope.urdf")
+
+
+def test_every_refusal_case_really_edits_the_file():
+    """Guard for the table above: each edit changes the packaged description."""
+    text = DEFAULT_URDF.read_text()
+    params = test_malformed_urdf_errors.pytestmark[0].args[1]
+    for edit, message in params:
+        assert edit(text) != text, message
+
+
+def test_a_description_without_meshes_is_drawn_from_its_shapes(tmp_path):
+    """Meshes are optional: without any <visual>, every body is drawn from its collision
+    primitives (or a generated shape), and the model is the same for planning."""
+    import re
+
+    from dmc.body_meshes import body_mesh
+
+    text = re.sub(r"<visual>.*?</visual>", "", DEFAULT_URDF.read_text(), flags=re.S)
+    path = tmp_path / "bare.urdf"
+    path.write_text(text)
+    bare = ChaserModel.from_urdf(path)
+    ref = ChaserModel.from_urdf()
+    assert all(bare.mesh_file(b) is None for b in range(bare.nb))
+    np.testing.assert_array_equal(bare.inertia, ref.inertia)
+    for b in range(bare.nb):
+        m = body_mesh(bare, b)
+        assert m is not None and len(m.faces) > 0, bare.body_names[b]
+    # a wheel has no collision shapes: it is drawn as a disc across its spin axis
+    w = bare.wheel_bodies[0]
+    extent = np.ptp(body_mesh(bare, w).vertices @ bare.axis[w])
+    assert extent == pytest.approx(0.05, abs=1e-6)
+    assert bare.urdf_sha256 != ref.urdf_sha256
+
+
+def test_mesh_files_resolve_next_to_the_urdf(tmp_path):
+    import shutil
+
+    shutil.copytree(DEFAULT_URDF.parent, tmp_path / "copy")
+    m = ChaserModel.from_urdf(tmp_path / "copy" / "chaser.urdf")
+    assert m.mesh_file(0) == (tmp_path / "copy" / "meshes" / "base.stl").resolve()
+    (tmp_path / "copy" / "meshes" / "base.stl").unlink()
+    assert (
+        ChaserModel.from_urdf_text(
+            (tmp_path / "copy" / "chaser.urdf").read_bytes(), tmp_path / "copy" / "chaser.urdf"
+        ).mesh_file(0)
+        is None
+    )  # a missing file: drawn from the primitives instead

@@ -204,3 +204,43 @@ def test_cli_sweep_summary_maps_and_refusals(tmp_path, capsys):
         assert main(["sweep", str(bad), "--out", str(fresh)]) == 2
         assert needle in capsys.readouterr().err
         assert not fresh.exists() and not fresh.with_name(fresh.name + ".parts").exists()
+
+
+def test_sweep_on_another_chaser(model, tmp_path, capsys):
+    """--urdf: the workers plan for that description (its text travels with the tasks), the
+    results record its SHA-256, and the same results file is refused for another chaser."""
+    import hashlib
+
+    from dmc import PAPER_SCENARIO, ChaserModel
+    from dmc.model import DEFAULT_URDF
+
+    text = DEFAULT_URDF.read_text().replace(
+        '<origin xyz="1.0 0 0" rpy="0.0 0.0 0.0"/><axis xyz="0 1 0"/>',
+        '<origin xyz="0.95 0 0" rpy="0.0 0.0 0.0"/><axis xyz="0 1 0"/>',
+    )
+    assert text != DEFAULT_URDF.read_text()
+    mine = tmp_path / "shorter_upper_arm.urdf"  # meshes are not next to it: drawn from shapes
+    mine.write_text(text)
+    spec_path = tmp_path / "spec.json"
+    spec_path.write_text(json.dumps({"base": {"case": "C1"}, "grid": {"target_z": [1.7]}}))
+    out = tmp_path / "r.parquet"
+    argv = ["sweep", str(spec_path), "--out", str(out), "--workers", "1"]
+    assert main([*argv, "--urdf", str(mine)]) == 0
+    capsys.readouterr()
+    t = pq.read_table(out)
+    sha = t.schema.metadata[b"dmc_sweep_urdf_sha256"].decode()
+    assert sha == hashlib.sha256(mine.read_bytes()).hexdigest()
+    (row,) = t.to_pylist()
+    serial = plan(
+        ChaserModel.from_urdf(mine), PAPER_SCENARIO.with_(case="C1", target=(1.8, -1.8, 1.7))
+    )
+    assert row["path_length_m"] == pytest.approx(serial.metrics.path_length_m, rel=1e-9)
+    default = plan(model, PAPER_SCENARIO.with_(case="C1"))
+    assert abs(row["path_length_m"] - default.metrics.path_length_m) > 1e-4  # another robot
+    assert main(argv) == 2  # the same results file, the package's chaser
+    assert "another chaser" in capsys.readouterr().err
+    broken = tmp_path / "broken.urdf"
+    broken.write_text(text.replace('ixx="1.22"', 'ixx="-1.22"'))
+    assert main([*argv[:3], str(tmp_path / "b.parquet"), "--urdf", str(broken)]) == 2
+    assert "link 'link1': inertia is not positive definite" in capsys.readouterr().err
+    assert not (tmp_path / "b.parquet").exists()

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from dmc import _kernels
 from dmc.model import ChaserModel
@@ -67,7 +67,7 @@ class TargetMotion:
     def spinning(self) -> bool:
         return bool(np.any(self.spin != 0.0))
 
-    def turn(self, t: Array) -> Array:
+    def turn(self, t: ArrayLike) -> Array:
         """(N, 3, 3) exp([ω_t] (t - t_f)) at times t (N,) [s]."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         rate = float(np.linalg.norm(self.spin))
@@ -75,7 +75,7 @@ class TargetMotion:
             return np.broadcast_to(np.eye(3), (len(t), 3, 3)).copy()
         return rotation_about_axis(self.spin / rate, rate * (t - self.t_f))
 
-    def poses(self, t: Array) -> tuple[Array, Array]:
+    def poses(self, t: ArrayLike) -> tuple[Array, Array]:
         """(R (N, 3, 3), p (N, 3) [m]): the target frame at times t (N,) [s]."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         if not self.spinning:
@@ -83,14 +83,14 @@ class TargetMotion:
         E = self.turn(t)
         return E @ self.R_f, self.centre + E @ (self.p_f - self.centre)
 
-    def grasp(self, t: Array) -> tuple[Array, Array]:
+    def grasp(self, t: ArrayLike) -> tuple[Array, Array]:
         """(r_grasp (N, 3) [m], v_grasp (N, 3) [m/s]) at times t (N,) [s]."""
         _, p = self.poses(t)
         if not self.spinning:
             return p, np.zeros_like(p)
         return p, np.cross(self.spin, p - self.centre)
 
-    def capture_velocity(self, v_rel: Array) -> Array:
+    def capture_velocity(self, v_rel: ArrayLike) -> Array:
         """(3,) [m/s] the inertial end-effector velocity to reach at t_f: v_grasp(t_f) + v_rel
         (exactly v_rel when the target does not spin)."""
         v_rel = np.asarray(v_rel, dtype=float)

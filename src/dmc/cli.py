@@ -149,8 +149,10 @@ def _parser() -> argparse.ArgumentParser:
         metavar="PATH.csv",
         help="trajectory CSV to write; its JSON sidecar goes beside it",
     )
+    urdf_help = "the chaser's robot description (default: the package's assets/chaser.urdf)"
     rp = sub.add_parser("reproduce", help="rerun the paper's section 5 and write an HTML report")
     rp.add_argument("--out", default="reproduce", metavar="DIR", help="output folder")
+    rp.add_argument("--urdf", default=None, metavar="PATH", help=urdf_help)
     sw = sub.add_parser("sweep", help="solve a grid of scenarios on a Dask cluster -> Parquet")
     sw.add_argument("spec", metavar="SPEC.json", help='{"base": {...}, "grid": {FIELD: [...]}}')
     sw.add_argument("--out", default="sweep.parquet", metavar="RESULTS.parquet")
@@ -169,6 +171,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     sw.add_argument("--batch", type=int, default=None, metavar="ROWS", help="rows per task")
     sw.add_argument("--html", default=None, metavar="MAP.html", help="also write the maps")
+    sw.add_argument("--urdf", default=None, metavar="PATH", help=urdf_help)
     rr = sub.add_parser(
         "replay", help="write one self-contained HTML file that plays a plan (no server needed)"
     )
@@ -212,6 +215,12 @@ def _scenario(a: argparse.Namespace):
     return PAPER_SCENARIO.with_(**kw)
 
 
+def _model(urdf: str | None) -> ChaserModel:
+    """The package's chaser, or the one ``--urdf`` names (a bad one exits 2 with the
+    element and the reason)."""
+    return ChaserModel.from_urdf() if urdf is None else ChaserModel.from_urdf(urdf)
+
+
 def _spin(deg_s: list[float]) -> tuple[float, float, float]:
     """--target-spin [deg/s] -> rad/s, refused (naming the option) when out of range."""
     try:
@@ -223,7 +232,7 @@ def _spin(deg_s: list[float]) -> tuple[float, float, float]:
 
 
 def _cmd_plan(a: argparse.Namespace) -> int:
-    model = ChaserModel.from_urdf() if a.urdf is None else ChaserModel.from_urdf(a.urdf)
+    model = _model(a.urdf)
     out = Path(a.out)
     if out.suffix != ".csv":
         raise InputError("--out", f"{a.out!r} must end in .csv")
@@ -266,7 +275,7 @@ def _cmd_plan(a: argparse.Namespace) -> int:
 def _cmd_reproduce(a: argparse.Namespace) -> int:
     from dmc.report import write_report
 
-    path = write_report(a.out)
+    path = write_report(a.out, _model(a.urdf))
     print(f"report: {path}")
     print(json.dumps({"report": str(path)}))
     return 0
@@ -283,7 +292,10 @@ def _cmd_sweep(a: argparse.Namespace) -> int:
     if a.batch is not None and a.batch < 1:
         raise InputError("--batch", f"must be at least 1, got {a.batch}")
     spec = SweepSpec.from_file(a.spec)
-    summary = run_sweep(spec, out, scheduler=a.scheduler, workers=a.workers, batch=a.batch)
+    _model(a.urdf)  # refuse a bad description before starting a cluster
+    summary = run_sweep(
+        spec, out, scheduler=a.scheduler, workers=a.workers, batch=a.batch, urdf=a.urdf
+    )
     result = {
         "rows": summary.rows,
         "solved": summary.solved,

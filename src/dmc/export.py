@@ -4,7 +4,6 @@ can be repeated from it (:func:`scenario_from_sidecar`)."""
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -39,7 +38,7 @@ def sidecar(result: PlanResult, model: ChaserModel | None = None) -> dict[str, A
     }
     if model is not None:
         out["urdf_name"] = Path(model.urdf_path).name
-        out["urdf_sha256"] = hashlib.sha256(Path(model.urdf_path).read_bytes()).hexdigest()
+        out["urdf_sha256"] = model.urdf_sha256
     return out
 
 

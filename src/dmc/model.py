@@ -11,6 +11,7 @@ Joint coordinates are ordered ``q = [arm_q1..arm_q7, rw_q1..rw_q3]`` (n = 10): t
 
 from __future__ import annotations
 
+import hashlib
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from functools import lru_cache
@@ -33,6 +34,8 @@ ASSETS_DIR = Path(__file__).resolve().parents[2] / "assets"
 DEFAULT_URDF = ASSETS_DIR / "chaser.urdf"
 
 _SUPPORTED = ("revolute", "continuous", "fixed")
+AXIS_UNIT_TOL = 1e-6  # a joint axis must have norm 1 to this tolerance
+WHEEL_AXES_MIN_DET = 0.1  # |det| of the three unit wheel axes (1 when orthogonal)
 
 
 def _readonly(a: NDArray) -> NDArray:
@@ -62,10 +65,12 @@ class ChaserModel:
         moves: (nb, n) bool, ``moves[b, j]`` when joint j lies between the base and body b.
         q_lower, q_upper: (n,) [rad] joint limits (eq. 7); +-inf for continuous joints.
         dq_max: (n,) [rad/s] velocity limits from the URDF (inf when absent).
-        visual_mesh: (nb,) mesh path relative to ``assets/`` ("" when none).
+        visual_mesh: (nb,) mesh path relative to the URDF's folder ("" when none; see
+            :meth:`mesh_file`).
         collision: (nb,) the ``<collision>`` primitives of each body, in its link frame
             (:mod:`dmc.geometry`; empty for bodies without any).
-        urdf_path: the file the model was built from.
+        urdf_path: the file the model was built from (or the name it was given).
+        urdf_sha256: SHA-256 of the description's bytes (which robot a plan is for).
     """
 
     body_names: tuple[str, ...]
@@ -85,8 +90,18 @@ class ChaserModel:
     visual_mesh: tuple[str, ...]
     collision: tuple[tuple[Primitive, ...], ...]
     urdf_path: str
+    urdf_sha256: str = ""
 
     # -- sizes and index helpers ------------------------------------------------------------
+    def mesh_file(self, b: int) -> Path | None:
+        """The visual mesh file of body b (resolved next to the URDF), or None if it has
+        none (then draw its collision primitives)."""
+        rel = self.visual_mesh[b]
+        if not rel:
+            return None
+        full = (Path(self.urdf_path).parent / rel).resolve()
+        return full if full.is_file() else None
+
     @property
     def nb(self) -> int:
         """Number of bodies (links), base included."""
@@ -151,6 +166,13 @@ class ChaserModel:
         except OSError as exc:
             raise ModelError(f"URDF not found or unreadable: {p} ({exc.strerror})") from None
         return _load(p, text)
+
+    @classmethod
+    def from_urdf_text(cls, text: bytes | str, path: str | Path = "chaser.urdf") -> ChaserModel:
+        """Parse a URDF given as text (an upload, or shipped to a cluster worker); ``path``
+        names it and places its meshes (missing mesh files are drawn from the primitives)."""
+        data = text.encode("utf-8") if isinstance(text, str) else bytes(text)
+        return _load(str(Path(path).resolve()), data)
 
 
 @lru_cache(maxsize=8)
@@ -225,7 +247,7 @@ def _load(path: str, text: bytes) -> ChaserModel:
         parent[b] = par_b
         lel = links[lname]
         mass[b], com[b], inertia[b] = _inertial(path, lname, lel)
-        meshes.append(_mesh(lel))
+        meshes.append(_mesh(path, lname, lel))
         collision.append(_collision(path, lname, lel))
         if j_el is None:
             jnames.append("")
@@ -245,8 +267,13 @@ def _load(path: str, text: bytes) -> ChaserModel:
         q_index[b] = k
         ax_el = j.find("axis")
         ax = _floats(path, jname, "axis xyz", ax_el.get("xyz") if ax_el is not None else "1 0 0", 3)
-        if not np.linalg.norm(ax) > 0:
-            raise ModelError(f"URDF {path}: joint {jname!r} has a zero axis")
+        if abs(float(np.linalg.norm(ax)) - 1.0) > AXIS_UNIT_TOL:
+            raise ModelError(
+                f"URDF {path}: joint {jname!r} <axis xyz={ax_el.get('xyz')!r}>: not a unit "
+                f"vector (norm {np.linalg.norm(ax):.6g}); URDF axes must have norm 1"
+                if ax_el is not None
+                else f"URDF {path}: joint {jname!r}: no <axis>"
+            )
         axis[b] = ax / np.linalg.norm(ax)
         lim = j.find("limit")
         if jtype == "revolute":
@@ -255,7 +282,10 @@ def _load(path: str, text: bytes) -> ChaserModel:
             lower[k] = _floats(path, jname, "limit lower", lim.get("lower"), 1)[0]
             upper[k] = _floats(path, jname, "limit upper", lim.get("upper"), 1)[0]
             if not lower[k] < upper[k]:
-                raise ModelError(f"URDF {path}: joint {jname!r} has lower >= upper")
+                raise ModelError(
+                    f"URDF {path}: joint {jname!r} <limit lower={lim.get('lower')!r} "
+                    f"upper={lim.get('upper')!r}>: lower must be below upper"
+                )
         if lim is not None and lim.get("velocity") is not None:
             dq_max[k] = _floats(path, jname, "limit velocity", lim.get("velocity"), 1)[0]
 
@@ -293,6 +323,14 @@ def _load(path: str, text: bytes) -> ChaserModel:
                 f"URDF {path}: link {names[b]!r} hangs below the arm or a wheel; "
                 "only the serial arm, its end effector and the wheels are modelled"
             )
+    wheel_axes = np.array(
+        [Rpj[jnames.index(w)] @ axis[jnames.index(w)] for w in WHEEL_JOINTS]
+    )  # in the base frame (their parent)
+    if abs(np.linalg.det(wheel_axes)) < WHEEL_AXES_MIN_DET:
+        raise ModelError(
+            f"URDF {path}: the wheel axes {np.round(wheel_axes, 4).tolist()} (base frame) are not "
+            "three independent directions: the wheels could not hold the base in every axis"
+        )
     for w in WHEEL_JOINTS:
         b = jnames.index(w)
         ax = axis[b]
@@ -334,6 +372,7 @@ def _load(path: str, text: bytes) -> ChaserModel:
         visual_mesh=tuple(meshes),
         collision=tuple(collision),
         urdf_path=path,
+        urdf_sha256=hashlib.sha256(text).hexdigest(),
     )
 
 
@@ -381,9 +420,25 @@ def _inertial(path: str, lname: str, el: ET.Element) -> tuple[float, NDArray, ND
     return float(m), c, I_link
 
 
-def _mesh(el: ET.Element) -> str:
+def _mesh(path: str, lname: str, el: ET.Element) -> str:
+    """The visual mesh's file name relative to the URDF's folder ("" if the link has none);
+    refused if it points outside that folder or is a URI (package://...)."""
     m = el.find("visual/geometry/mesh")
-    return "" if m is None else m.get("filename", "")
+    if m is None:
+        return ""
+    name = m.get("filename", "")
+    where = f"URDF {path}: link {lname!r} <mesh filename={name!r}>"
+    if not name:
+        raise ModelError(f"{where}: empty file name")
+    if "://" in name:
+        raise ModelError(
+            f"{where}: URIs are not resolved; give a path relative to the URDF's folder"
+        )
+    folder = Path(path).parent.resolve()
+    full = (folder / name).resolve()
+    if Path(name).is_absolute() or not full.is_relative_to(folder):
+        raise ModelError(f"{where}: the path leaves the URDF's folder {folder}")
+    return name  # a file that is not there is drawn from the primitives (see mesh_file)
 
 
 def _collision(path: str, lname: str, el: ET.Element) -> tuple[Primitive, ...]:

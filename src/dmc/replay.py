@@ -30,12 +30,13 @@ import plotly.graph_objects as go
 import plotly.offline
 import trimesh
 
+from dmc.body_meshes import body_mesh
 from dmc.charts import joint_rates, wheel_torques
 from dmc.errors import InputError, TrajectoryFileError
 from dmc.export import scenario_from_sidecar
 from dmc.geometry import primitive_trimesh
 from dmc.kinematics import link_poses
-from dmc.model import ASSETS_DIR, ChaserModel
+from dmc.model import ChaserModel
 from dmc.planner.scenario import Scenario, check_scenario
 from dmc.rotations import matrix_from_wxyz
 from dmc.target import target_pose
@@ -61,18 +62,12 @@ def _concat(parts: list[trimesh.Trimesh]) -> trimesh.Trimesh:
 
 
 def _body_mesh(model: ChaserModel, b: int) -> trimesh.Trimesh | None:
-    """The body's mesh in its frame (decimated), its collision primitives if it has no mesh,
-    or None."""
-    rel = model.visual_mesh[b]
-    if rel:
-        m = trimesh.load(Path(ASSETS_DIR) / rel, force="mesh")
-        assert isinstance(m, trimesh.Trimesh)
-        if len(m.faces) > MAX_FACES:
-            m = m.simplify_quadric_decimation(face_count=MAX_FACES)
-        return m
-    if model.collision[b]:
-        return _concat([primitive_trimesh(p) for p in model.collision[b]])
-    return None
+    """The body's shape in its frame (``dmc.body_meshes``: its mesh, its collision primitives
+    or a generated shape), decimated to at most MAX_FACES faces."""
+    m = body_mesh(model, b)
+    if m is not None and len(m.faces) > MAX_FACES:
+        m = m.simplify_quadric_decimation(face_count=MAX_FACES)
+    return m
 
 
 def _wheel_stripe(model: ChaserModel, b: int) -> trimesh.Trimesh:

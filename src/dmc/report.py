@@ -16,6 +16,7 @@ from pathlib import Path
 import plotly.io as pio
 
 from dmc import charts
+from dmc.errors import InfeasiblePlanError
 from dmc.export import save_plan
 from dmc.model import ChaserModel
 from dmc.planner import PAPER_SCENARIO, PlanResult, plan
@@ -35,8 +36,23 @@ def run_cases(
     (``avoid_collisions=False``) shape-blind as in the paper. One solve runs first, untimed, so
     that the solve times exclude loading the compiled kernels."""
     s = PAPER_SCENARIO.with_(avoid_collisions=avoid_collisions)
-    plan(model, s.with_(case="C3"))
-    return {c: plan(model, s.with_(case=c)) for c in cases}
+    try:
+        plan(model, s.with_(case="C3"))
+    except InfeasiblePlanError:
+        pass  # said below, for the case it belongs to
+    out = {}
+    for c in cases:
+        try:
+            out[c] = plan(model, s.with_(case=c))
+        except InfeasiblePlanError as exc:
+            how = "flyable" if avoid_collisions else "shape-blind"
+            raise InfeasiblePlanError(
+                exc.constraint,
+                exc.violation,
+                f"{c} ({how}) on the paper's scenario for {Path(model.urdf_path).name}: {exc}",
+                exc.report,
+            ) from None
+    return out
 
 
 def orderings(results: dict[str, PlanResult]) -> list[tuple[str, bool, str]]:
@@ -201,6 +217,8 @@ def write_report(out_dir: str | Path, model: ChaserModel | None = None) -> Path:
 table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #ccc;padding:4px 8px;
 text-align:right}}th{{background:#f3f3f3}}td:first-child,td.text{{text-align:left}}</style></head><body>
 <h1>Reactionless approach trajectories: the paper's section 5 with our model</h1>
+<p>Chaser: {html.escape(Path(model.urdf_path).name)} (SHA-256
+{model.urdf_sha256[:16]}...).</p>
 <p>Scenario: target r_h^des = {list(s.target)} m, v_h^des = {list(s.v_final)} m/s,
 |τ_r| ≤ {s.tau_max} N m, φ_m(t_0) = [-10, 20, 25, -35, -160, 30, 20] deg, wheels at rest,
 t_f = {s.t_f:g} s. All cases start from the same initial guess.</p>

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from dmc import _kernels
 from dmc.capture import (
@@ -171,7 +171,7 @@ class Problem:
         velocity plus ``v_final`` (exactly ``v_final`` for a still target)."""
         return self.motion.capture_velocity(self.scenario.v_final)
 
-    def target_poses(self, t: Array) -> tuple[Array, Array]:
+    def target_poses(self, t: ArrayLike) -> tuple[Array, Array]:
         """(R (N, 3, 3), p (N, 3) [m]) of the target frame at times t (N,) [s] (cached)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         key = ("poses", t.tobytes())
@@ -316,7 +316,7 @@ class Problem:
         return J.reshape(len(self.t_opt), 7, -1)
 
     def distances(
-        self, q: Array, t: Array, pairs: Array | None = None, chains: bool = False
+        self, q: Array, t: ArrayLike, pairs: Array | None = None, chains: bool = False
     ) -> Array:
         """Signed distances (N, P) [m] at arm angles q (N, 7) at times t (N,) [s] (the target
         where it then is; see ``dmc.collision``), of the exact shapes or (``chains``) of the
@@ -326,7 +326,7 @@ class Problem:
         R_t, p_t = self.target_poses(t)
         return signed_distances(cm, self.model, q, R_t, p_t, self.r_g0, pairs)
 
-    def chain_distances(self, q: Array, t: Array, pairs: Array | None = None) -> Array:
+    def chain_distances(self, q: Array, t: ArrayLike, pairs: Array | None = None) -> Array:
         """:meth:`distances` of the optimizer's sphere chains."""
         return self.distances(q, t, pairs, chains=True)
 
@@ -464,6 +464,7 @@ class Problem:
             Dq_f = np.einsum("m,jk->jmk", A1[-1], np.eye(7)).reshape(7, -1) * scale
             Ddq_f = np.einsum("m,jk->jmk", B1[-1], np.eye(7)).reshape(7, -1) * scale
             rows, jac = self.capture_rows(q[-1], dq[-1], Dq_f, Ddq_f)
+            assert jac is not None
             eq, d_eq = np.concatenate([eq, rows]), np.vstack([d_eq, jac])
         Isp = model.wheel_spin_inertia
         tau_lim = s.tau_max * INNER
@@ -526,6 +527,7 @@ class Problem:
         d_eq = np.vstack([(pf_c.imag / H_CS).T @ S[-1], Dv[-1] * VEL_SCALE])
         if s.match_orientation:
             rows, jac = self.capture_rows(q[-1], dq[-1], S[-1], Ddq[-1])
+            assert jac is not None
             eq, d_eq = np.concatenate([eq, rows]), np.vstack([d_eq, jac])
         # torques (8) on the output samples: linear in the wheel-rate control points
         B_out = self._basis_at(self.t)[0][:, 1:]
@@ -919,7 +921,7 @@ def corridor_path(prob: Problem) -> tuple[Array, Array]:
     q[k_c:] = track_path(model, prob.q_reach, q0, pos[k_c:][::-1], back_axes, joints)[::-1]
     step, _ = smooth_step(np.clip(t[: k_c + 1] / t[k_c], 0.0, 1.0))
     q[: k_c + 1] = q0 + np.outer(step, q[k_c] - q0)
-    return q, np.gradient(q, t, axis=0)
+    return q, np.asarray(np.gradient(q, t, axis=0))
 
 
 def _frozen(prob: Problem) -> tuple[int, ...]:

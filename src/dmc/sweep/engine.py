@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
+from dmc.model import ChaserModel
 from dmc.sweep.rows import solve_batch, warm_up
 from dmc.sweep.spec import SweepSpec
 from dmc.sweep.store import ResultStore
@@ -129,13 +130,19 @@ def run_sweep(
         scheduler: address of an existing Dask scheduler (``tcp://host:port``); None starts
             (and stops) a local cluster of ``workers`` processes (default: the cores).
         batch: rows per task (default :func:`default_batch`).
+        urdf: the chaser's description (default the package's); its text goes to the workers
+            with the tasks, and its SHA-256 into the results' metadata.
         on_rows: called with each finished task's records (the dashboard's live map).
         progress: stream for the progress bar (default stderr; shown only on a terminal).
     Raises:
-        InputError: ``out`` holds the results of another sweep.
+        InputError: ``out`` holds the results of another sweep (or of another chaser).
+        ModelError: the description cannot be read or does not follow the contract.
     """
     t0 = time.perf_counter()
-    store = ResultStore(out, spec)
+    model = ChaserModel.from_urdf() if urdf is None else ChaserModel.from_urdf(urdf)
+    text = None if urdf is None else Path(urdf).read_text()
+    name = Path(model.urdf_path).name
+    store = ResultStore(out, spec, model.urdf_sha256)
     done = store.done_rows()
     todo = [r for r in range(spec.n_rows) if r not in done]
     n_workers = workers or os.cpu_count() or 1
@@ -146,11 +153,11 @@ def run_sweep(
             from dask.distributed import as_completed
 
             n_workers = max(1, len(client.scheduler_info().get("workers", {})) or n_workers)
-            client.run(warm_up, urdf)  # model and compiled kernels, once per worker
+            client.run(warm_up, text, name)  # model and compiled kernels, once per worker
             batches = make_batches(spec, todo, batch or default_batch(len(todo), n_workers))
             spec_json, digest = spec.to_dict(), spec.digest
             futures = [
-                client.submit(solve_batch, spec_json, digest, b, urdf, pure=False, retries=1)
+                client.submit(solve_batch, spec_json, digest, b, text, name, pure=False, retries=1)
                 for b in batches
             ]
             bar = Progress(len(todo), progress)

@@ -35,19 +35,21 @@ def _spec(digest: str, spec_json: dict) -> SweepSpec:
     return _SPECS[digest]
 
 
-@lru_cache(maxsize=2)
-def worker_model(urdf: str | None = None) -> ChaserModel:
-    """The chaser model of this process (loaded once)."""
-    return ChaserModel.from_urdf() if urdf is None else ChaserModel.from_urdf(urdf)
+@lru_cache(maxsize=4)
+def worker_model(urdf: str | None = None, name: str = "chaser.urdf") -> ChaserModel:
+    """The chaser model of this process (loaded once): the package's, or the description
+    given as URDF text ``urdf`` (shipped with the task, so a worker on another machine needs
+    no copy of the file; ``name`` names it)."""
+    return ChaserModel.from_urdf() if urdf is None else ChaserModel.from_urdf_text(urdf, name)
 
 
-def warm_up(urdf: str | None = None) -> float:
+def warm_up(urdf: str | None = None, name: str = "chaser.urdf") -> float:
     """Load the model and the compiled kernels in this process; returns the seconds it took."""
     t0 = time.perf_counter()
     from dmc.planner.scenario import PAPER_SCENARIO
 
     try:
-        plan(worker_model(urdf), PAPER_SCENARIO.with_(case="C1"))
+        plan(worker_model(urdf, name), PAPER_SCENARIO.with_(case="C1"))
     except DmcError:
         pass
     return time.perf_counter() - t0
@@ -88,12 +90,17 @@ def solve_row(model: ChaserModel, spec: SweepSpec, row: int, warm: Any = None) -
 
 
 def solve_batch(
-    spec_json: dict, digest: str, rows: list[int], urdf: str | None = None
+    spec_json: dict,
+    digest: str,
+    rows: list[int],
+    urdf: str | None = None,
+    name: str = "chaser.urdf",
 ) -> list[dict]:
     """Solve ``rows`` (consecutive neighbours) in order, each warm-started from the last solved
-    one; returns one record per row."""
+    one, for the chaser of URDF text ``urdf`` (default the package's); returns one record per
+    row."""
     spec = _spec(digest, spec_json)
-    model = worker_model(urdf)
+    model = worker_model(urdf, name)
     out, warm = [], None
     for r in rows:
         rec, x = solve_row(model, spec, r, warm)

@@ -5,7 +5,8 @@ Every finished task's rows go at once into their own small Parquet file in
 whole). ``consolidate`` merges the parts and the previous RESULTS.parquet into a new
 RESULTS.parquet (again by rename) and removes the parts. A second run of the same sweep reads
 both and solves only the rows missing from them. The spec travels in the file's metadata
-(``dmc_sweep_spec``, ``dmc_sweep_digest``); a results file of another sweep is refused.
+(``dmc_sweep_spec``, ``dmc_sweep_digest``), with the chaser's ``dmc_sweep_urdf_sha256``; a
+results file of another sweep, or of the same sweep for another chaser, is refused.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from dmc.sweep.rows import METRICS
 from dmc.sweep.spec import SweepSpec
 
 
-def schema(spec: SweepSpec) -> pa.Schema:
+def schema(spec: SweepSpec, urdf_sha256: str = "") -> pa.Schema:
     """Columns: row, the swept fields, case, status, constraint, violation, message, the
     metrics, solve_s, iterations, warm_started."""
     fields = [pa.field("row", pa.int64())]
@@ -50,6 +51,7 @@ def schema(spec: SweepSpec) -> pa.Schema:
     meta = {
         "dmc_sweep_spec": json.dumps(spec.to_dict()),
         "dmc_sweep_digest": spec.digest,
+        "dmc_sweep_urdf_sha256": urdf_sha256,
     }
     return pa.schema(fields, metadata=meta)
 
@@ -57,10 +59,11 @@ def schema(spec: SweepSpec) -> pa.Schema:
 class ResultStore:
     """The results of one sweep at ``path`` (see the module docstring)."""
 
-    def __init__(self, path: str | Path, spec: SweepSpec) -> None:
+    def __init__(self, path: str | Path, spec: SweepSpec, urdf_sha256: str = "") -> None:
         self.path = Path(path)
         self.spec = spec
-        self.schema = schema(spec)
+        self.urdf_sha256 = urdf_sha256
+        self.schema = schema(spec, urdf_sha256)
         self.parts = self.path.with_name(self.path.name + ".parts")
 
     def _check(self, table: pa.Table, where: Path) -> None:
@@ -71,6 +74,13 @@ class ResultStore:
                 "--out",
                 f"{where} holds the results of another sweep (its spec differs from this one): "
                 "choose another --out, or delete the file to start over",
+            )
+        sha = meta.get(b"dmc_sweep_urdf_sha256", b"").decode()
+        if sha and self.urdf_sha256 and sha != self.urdf_sha256:
+            raise InputError(
+                "--urdf",
+                f"{where} holds this sweep's results for another chaser (URDF SHA-256 "
+                f"{sha[:12]}..., this one {self.urdf_sha256[:12]}...): choose another --out",
             )
 
     def _tables(self) -> list[pa.Table]:
