@@ -113,10 +113,12 @@ class DaskChannel:
                 self._futures.pop(msg.get("id"), None)
             self._on_message(msg)
 
-    def submit(self, kind: str, scenario: dict, warm: list | None = None) -> int:
+    def submit(
+        self, kind: str, scenario: dict, warm: list | None = None, robot: dict | None = None
+    ) -> int:
         rid = next(self.pool._ids)
         self._flag.set(rid)
-        msg = {"type": kind, "id": rid, "scenario": scenario, "warm": warm}
+        msg = dict({"type": kind, "id": rid, "scenario": scenario, "warm": warm}, **(robot or {}))
         self._futures[rid] = self.pool.client.submit(
             run_request, msg, self._queue_name, self._flag_name, pure=False, retries=1
         )

@@ -1,6 +1,6 @@
 """``dmc-dashboard``: serve the mission planner's dashboard (see ../shared/contract.md).
 
-dmc-dashboard [--host 127.0.0.1] [--port 8080]
+dmc-dashboard [--host 127.0.0.1] [--port 8080] [--workers N] [--scheduler ADDRESS] [--urdf PATH]
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ import socket
 import sys
 import threading
 import time
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import viser
@@ -22,7 +23,7 @@ if TYPE_CHECKING:
     pass
 from app.session import Session
 from app.tour import HOME_VIEW
-from dmc import PAPER_SCENARIO, ChaserModel
+from dmc import PAPER_SCENARIO, ChaserModel, DmcError
 
 
 class PortInUseError(RuntimeError):
@@ -52,6 +53,7 @@ class Dashboard:
         workers: solver processes shared by every tab (default: the number of cores).
         scheduler: an existing Dask scheduler's address: every tab's solves and sweeps run on
             that cluster instead (``app.dask_pool``).
+        urdf: the chaser's robot description (default the package's); a tab can load another.
     """
 
     def __init__(
@@ -60,9 +62,16 @@ class Dashboard:
         port: int = 8080,
         workers: int | None = None,
         scheduler: str | None = None,
+        urdf: str | None = None,
     ) -> None:
         _check_port(host, port)
-        self.model = ChaserModel.from_urdf()
+        self.model = ChaserModel.from_urdf() if urdf is None else ChaserModel.from_urdf(urdf)
+        #: the chaser every tab starts with, as the solver requests carry it (None: the package's)
+        self.robot = (
+            None
+            if urdf is None
+            else {"urdf": Path(urdf).read_text(), "urdf_name": Path(self.model.urdf_path).name}
+        )
         self.pool: SolverPool | DaskPool
         if scheduler:
             from app.dask_pool import DaskPool
@@ -75,7 +84,7 @@ class Dashboard:
         self._pending_default: dict[str, Any] = {}
         self._default_ready = threading.Event()
         self._prewarm = self.pool.channel(self._on_prewarm)
-        self._prewarm.submit("solve", PAPER_SCENARIO.to_dict())
+        self._prewarm.submit("solve", PAPER_SCENARIO.to_dict(), None, self.robot)
         self.server = viser.ViserServer(host=host, port=port, label="dmc", verbose=False)
         if port != 0 and self.server.get_port() != port:
             self.server.stop()
@@ -140,6 +149,12 @@ def main(argv: list[str] | None = None) -> int:
         help="solver processes shared by all tabs (default: the number of cores)",
     )
     ap.add_argument(
+        "--urdf",
+        default=None,
+        metavar="PATH",
+        help="the chaser's robot description (default: the package's assets/chaser.urdf)",
+    )
+    ap.add_argument(
         "--scheduler",
         default=None,
         metavar="ADDRESS",
@@ -153,8 +168,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"dmc-dashboard: error: --port {a.port} is outside 0..65535", file=sys.stderr)
         return 2
     try:
-        dash = Dashboard(a.host, a.port, a.workers, a.scheduler)
-    except PortInUseError as exc:
+        dash = Dashboard(a.host, a.port, a.workers, a.scheduler, a.urdf)
+    except (PortInUseError, DmcError) as exc:
         print(f"dmc-dashboard: error: {exc}", file=sys.stderr)
         return 2
     ready = dash.default_plan(timeout=30.0) is not None

@@ -97,6 +97,7 @@ class Panels:
                 hint="; ".join(f"{k}: {v}" for k, v in CASE_DESCRIPTIONS.items()),
             )
             self.case_help = gui.add_markdown(f"<small>{CASE_DESCRIPTIONS[scenario.case]}</small>")
+            self.chaser_md = gui.add_markdown("")
             initial = input_values(scenario)
             for key, (label, _field, _idx, lo, hi, step, unit) in INPUTS.items():
                 self.inputs[key] = gui.add_slider(
@@ -172,6 +173,12 @@ class Panels:
                 ),
             }
             self.upload = gui.add_upload_button("Load scenario JSON", mime_type="application/json")
+            self.urdf_upload = gui.add_upload_button(
+                "Load chaser URDF",
+                mime_type="*/*",
+                hint="another chaser that follows the contract; meshes are not uploaded: its "
+                "bodies are drawn from their collision shapes",
+            )
         with gui.add_folder("Presentation", expand_by_default=False):
             self.present = gui.add_checkbox(
                 "Presentation mode",

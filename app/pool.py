@@ -100,7 +100,9 @@ class SolverPool:
             return ch
 
     # -- requests -----------------------------------------------------------------------
-    def _submit(self, ch: PoolChannel, kind: str, scenario: dict, warm: Any) -> int:
+    def _submit(
+        self, ch: PoolChannel, kind: str, scenario: dict, warm: Any, robot: dict | None = None
+    ) -> int:
         rid = next(self._ids)
         stale = None
         with self._cv:
@@ -110,7 +112,8 @@ class SolverPool:
             if old is not None:
                 stale = old["id"]
             self._stop_running(ch.id)
-            self._pending[ch.id] = {"type": kind, "id": rid, "scenario": scenario, "warm": warm}
+            msg = {"type": kind, "id": rid, "scenario": scenario, "warm": warm}
+            self._pending[ch.id] = dict(msg, **(robot or {}))
             if ch.id not in self._turn:
                 self._turn.append(ch.id)
             ch.last_id = rid
@@ -262,9 +265,13 @@ class PoolChannel:
     def deliver(self, msg: Message) -> None:
         self._on_message(msg)
 
-    def submit(self, kind: str, scenario: dict, warm: list | None = None) -> int:
-        """Queue a ``solve`` or ``compare`` request; returns its id. Older ones go stale."""
-        return self.pool._submit(self, kind, scenario, warm)
+    def submit(
+        self, kind: str, scenario: dict, warm: list | None = None, robot: dict | None = None
+    ) -> int:
+        """Queue a ``solve``, ``compare`` or ``sweep`` request; returns its id. Older ones go
+        stale. ``robot``: ``{"urdf": text, "urdf_name": name}`` to plan for another chaser
+        than the package's."""
+        return self.pool._submit(self, kind, scenario, warm, robot)
 
     def cancel(self) -> None:
         """Drop the waiting request and stop the running one (killed if it does not stop)."""

@@ -153,6 +153,19 @@ class ChaserScene:
         self.ghost_traj: Trajectory | None = None
         self.show_ghost = False
 
+    def remove(self) -> None:
+        """Take every node of this scene out of the tab (before drawing another chaser)."""
+        handles = [  # children (wheel stripes, base axes, the grasp label) go with these
+            *self._nodes.values(), *self._ghost.values(), self.target, self.gizmo,
+            self.v_label, self.ghost_label, self.path, self.ghost_path, self.grasp_path,
+            self.arrows, *self.compare_paths.values(),
+        ]  # fmt: skip
+        with self.client.atomic():
+            for h in handles:
+                if h is not None:
+                    h.remove()
+        self.traj = None
+
     # -- scenario-level geometry ---------------------------------------------------------
     def set_target(self, target: np.ndarray, move_gizmo: bool = True) -> None:
         R, p = target_pose(np.asarray(target, dtype=float))

@@ -7,8 +7,10 @@ number it shows comes from the dmc library (run in the worker) or from its publi
 from __future__ import annotations
 
 import json
+import tempfile
 import threading
 import time
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -30,10 +32,10 @@ from app.presentation import STYLE, Presentation
 from app.scene import ChaserScene
 from app.sweep_panel import SweepPanel
 from app.tour import HOME_VIEW, Tour
-from dmc import PAPER_SCENARIO, InputError, Scenario, Trajectory
+from dmc import PAPER_SCENARIO, ChaserModel, DmcError, InputError, Scenario, Trajectory
 from dmc.capture import target_motion
 from dmc.export import initial_guess_from_sidecar, scenario_from_sidecar
-from dmc.planner.scenario import CASE_DESCRIPTIONS
+from dmc.planner.scenario import CASE_DESCRIPTIONS, check_scenario
 from dmc.replay import replay_html
 
 if TYPE_CHECKING:
@@ -59,6 +61,7 @@ class Session:
         self.dash = dash
         self.client = client
         self.model = dash.model
+        self.robot = dash.robot  # the chaser's URDF text for the solver (None: the package's)
         self.scenario: Scenario = PAPER_SCENARIO
         self.result: dict[str, Any] | None = None  # last good plan (worker's "done" message)
         self.traj: Trajectory | None = None
@@ -89,6 +92,7 @@ class Session:
         )
         self.scene = ChaserScene(client, self.model)
         self.ui = Panels(client.gui, self.scenario)
+        self.ui.chaser_md.content = _chaser_text(self.model)
         self.sweep = SweepPanel(client.gui, self)
         self._figs = {key: placeholder(title) for key, title in CHART_TITLES.items()}
         self._wire()
@@ -120,6 +124,7 @@ class Session:
         for what, button in ui.downloads.items():
             button.on_click(lambda ev, w=what: self._download(w))
         ui.upload.on_upload(lambda ev: self._on_upload(ev.target.value))
+        ui.urdf_upload.on_upload(lambda ev: self._on_urdf_upload(ev.target.value))
         ui.present.on_update(lambda ev: self.set_presentation(ui.present.value))
         ui.tour.on_click(lambda ev: self.start_tour())
 
@@ -219,6 +224,37 @@ class Session:
         self._notify("Scenario loaded", uploaded.name, "green")
         self.apply_scenario(s, None if x0 is None else x0.tolist())
 
+    def _on_urdf_upload(self, uploaded: Any) -> None:
+        """Load another chaser for this tab: refused (the robot kept) if it does not follow
+        the contract or the scenario does not fit it; else drawn and the scenario solved."""
+        name = Path(str(uploaded.name)).name or "uploaded.urdf"
+        try:
+            text = uploaded.content.decode("utf-8")
+            # no meshes come with an upload: a place where none are, so the shapes are drawn
+            model = ChaserModel.from_urdf_text(text, Path(tempfile.gettempdir()) / "dmc" / name)
+            check_scenario(self.scenario, model)
+        except (DmcError, UnicodeDecodeError) as exc:
+            self._notify("Chaser not loaded", f"{name}: {exc}", "red")
+            self.ui.input_msg.content = f"**Chaser not loaded** ({name}): {exc}"
+            return
+        self.set_chaser(model, {"urdf": text, "urdf_name": name})
+        self._notify("Chaser loaded", f"{name}: solving the scenario for it", "green")
+
+    def set_chaser(self, model: ChaserModel, robot: dict | None) -> None:
+        """Plan for ``model`` (its URDF text in ``robot`` for the solvers) from now on."""
+        with self._lock:
+            self.model, self.robot = model, robot
+            self.result, self.traj = None, None
+        self.scene.remove()  # (its nodes go first: the new ones take the same names)
+        scene = ChaserScene(self.client, model)
+        scene.set_target(np.array(self.scenario.target))
+        scene.gizmo.on_update(self._on_gizmo)
+        scene.set_clean(self.presentation is not None)
+        self.scene = scene
+        self.ui.chaser_md.content = _chaser_text(model)
+        self.ui.input_msg.content = ""
+        self.apply_scenario(self.scenario)
+
     # ================================================================ solving
     def _request_solve(self, immediate: bool = False, scenario: Scenario | None = None) -> None:
         if immediate:
@@ -248,7 +284,7 @@ class Session:
             warm = self.result["x"]
         with self._lock:
             self.scenario = s
-            self.solving_id = self.worker.submit("solve", s.to_dict(), warm)
+            self.solving_id = self.worker.submit("solve", s.to_dict(), warm, self.robot)
         self.events.append(
             (time.perf_counter(), "submit", dict(s.to_dict(), warm=warm is not None))
         )
@@ -271,7 +307,7 @@ class Session:
             return
         self.ui.compare_md.content = "Solving C1, C2 and C3..."
         with self._lock:
-            self.solving_id = self.worker.submit("compare", s.to_dict())
+            self.solving_id = self.worker.submit("compare", s.to_dict(), None, self.robot)
         self.ui.cancel_btn.disabled = False
 
     def _kept_text(self) -> str:
@@ -542,3 +578,8 @@ class Session:
         self._debounce.cancel()
         self.worker.close()
         self.sweep.close()
+
+
+def _chaser_text(model: ChaserModel) -> str:
+    """The Scenario folder's line saying which robot the tab plans for."""
+    return f"<small>Chaser: {Path(model.urdf_path).name} (SHA-256 {model.urdf_sha256[:12]})</small>"

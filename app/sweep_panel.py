@@ -138,7 +138,9 @@ class SweepPanel:
             rows = self._todo.pop(0)
             spec = self.spec
         self._rid = self.channel.submit(
-            "sweep", {"spec": spec.to_dict(), "digest": spec.digest, "rows": rows}
+            "sweep",
+            {"spec": spec.to_dict(), "digest": spec.digest, "rows": rows},
+            robot=self.session.robot,
         )
 
     def _on_message(self, msg: dict[str, Any]) -> None:

@@ -37,7 +37,7 @@ def answer(msg: Message, send: Callable[[Message], None], wanted: Callable[[], b
     from dmc.rollout import without_wheels
     from dmc.sweep.rows import solve_batch, worker_model
 
-    model = worker_model()
+    model = worker_model(msg.get("urdf"), msg.get("urdf_name") or "chaser.urdf")
     kind, rid = msg.get("type"), msg.get("id")
 
     def solve_one(sc: dict, warm: list | None, want_figures: bool) -> Message:
@@ -100,7 +100,13 @@ def answer(msg: Message, send: Callable[[Message], None], wanted: Callable[[], b
             send(solve_one(msg["scenario"], msg.get("warm"), True))
         elif kind == "sweep":  # a line of a dashboard sweep (dmc.sweep.rows)
             job = msg["scenario"]
-            records = solve_batch(job["spec"], job["digest"], list(job["rows"]))
+            records = solve_batch(
+                job["spec"],
+                job["digest"],
+                list(job["rows"]),
+                msg.get("urdf"),
+                msg.get("urdf_name") or "chaser.urdf",
+            )
             send({"type": "sweep_rows", "id": rid, "records": records})
         else:
             rows = {}
@@ -203,9 +209,11 @@ class SolveWorker:
     def restarts(self) -> int:
         return self._pool.restarts
 
-    def submit(self, kind: str, scenario: dict, warm: list | None = None) -> int:
+    def submit(
+        self, kind: str, scenario: dict, warm: list | None = None, robot: dict | None = None
+    ) -> int:
         """Queue a ``solve`` or ``compare`` request; returns its id. Older requests go stale."""
-        return self._channel.submit(kind, scenario, warm)
+        return self._channel.submit(kind, scenario, warm, robot)
 
     def cancel(self) -> None:
         """Stop the running solve; kill the worker if it does not stop in time."""

@@ -437,3 +437,45 @@ def test_tumbling_target_through_the_gui(browser, dash):
     page.get_by_text("distance gripper-handle").first.wait_for(timeout=20_000)
     _shot(page, "10_tumbling_capture")
     page.close()
+
+
+def test_load_another_chaser_urdf(browser, dash, tmp_path):
+    """ "Load chaser URDF": a description with another upper arm (and no meshes) is drawn
+    from its shapes and planned for; the plan's sidecar names it; a broken description is
+    refused with the element and the reason, and the tab keeps its robot."""
+    import hashlib
+
+    from dmc.model import DEFAULT_URDF
+
+    page, session = _open(browser, dash)
+    text = DEFAULT_URDF.read_text().replace(
+        '<origin xyz="1.0 0 0" rpy="0.0 0.0 0.0"/><axis xyz="0 1 0"/>',
+        '<origin xyz="0.95 0 0" rpy="0.0 0.0 0.0"/><axis xyz="0 1 0"/>',
+    )
+    mine = tmp_path / "short_arm.urdf"
+    mine.write_text(text)
+    count = session.plans_shown
+    page.get_by_text("Export").first.click()
+    page.locator('input[type="file"]').nth(1).set_input_files(str(mine))
+    assert session.wait_for_plan(count + 1, timeout=120)
+    side = session.result["sidecar"]
+    assert side["urdf_name"] == "short_arm.urdf"
+    assert side["urdf_sha256"] == hashlib.sha256(mine.read_bytes()).hexdigest()
+    assert session.model.urdf_sha256 == side["urdf_sha256"]
+    assert session.scene.model is session.model
+    page.get_by_text("Chaser: short_arm.urdf").first.wait_for(timeout=20_000)
+    session.ui.playing.value = False
+    session.ui.time.value = 0.0  # the scene shows the new robot's own start
+    _wait(lambda: session.t == 0.0, what="the scrub to 0 s")
+    time.sleep(0.5)
+    np.testing.assert_allclose(
+        session.scene.body_position("end_effector"), session.traj.ee_pos[0], atol=1e-6
+    )
+    time.sleep(2.0)  # software WebGL: let the browser draw it
+    _shot(page, "11_other_chaser")
+    broken = tmp_path / "broken.urdf"
+    broken.write_text(text.replace('ixx="1.22"', 'ixx="-1.22"'))
+    page.locator('input[type="file"]').nth(1).set_input_files(str(broken))
+    page.get_by_text("inertia is not positive definite").first.wait_for(timeout=20_000)
+    assert session.model.urdf_sha256 == side["urdf_sha256"]  # the robot it had
+    page.close()
