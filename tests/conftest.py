@@ -22,6 +22,37 @@ def paper_plans(model):
     return {c: plan(model, PAPER_SCENARIO.with_(case=c)) for c in ("C1", "C2", "C3", "C4")}
 
 
+#: the package's chaser and the three generated ones of ``dmc.chaser_variants``
+ROBOTS = ("package", "corner_mount", "short_arm_tilted", "long_arm")
+
+
+@pytest.fixture(scope="session")
+def variant_models(tmp_path_factory) -> dict[str, ChaserModel]:
+    """Every robot of ROBOTS, by name (the generated descriptions written to a temp folder)."""
+    from dmc.chaser_variants import VARIANTS, write_variants
+
+    paths = write_variants(tmp_path_factory.mktemp("variants"))
+    out = {"package": ChaserModel.from_urdf()}
+    for v, path in zip(VARIANTS, paths, strict=True):
+        out[v.name] = ChaserModel.from_urdf(path)
+    assert tuple(out) == ROBOTS
+    return out
+
+
+@pytest.fixture(scope="session")
+def robot_plans(variant_models) -> dict[str, dict]:
+    """Per robot: C1 and C4 (the cases every geometry solves) on its paper's-like scenario
+    (the paper's for the package's chaser; a grasp point 0.7 m from its start otherwise)."""
+    from dmc.chaser_variants import VARIANTS, variant_scenario
+
+    q0 = {v.name: v.q0_deg for v in VARIANTS}
+    out = {}
+    for name, m in variant_models.items():
+        s = PAPER_SCENARIO if name == "package" else variant_scenario(m, q0[name])
+        out[name] = {c: plan(m, s.with_(case=c)) for c in ("C1", "C4")}
+    return out
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(20261214)

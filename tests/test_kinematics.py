@@ -4,8 +4,9 @@ by link from finite-differenced link poses; the compiled fast path against the r
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
-from conftest import random_arm
+from conftest import ROBOTS, random_arm
 from dmc.kinematics import (
     center_of_mass,
     com_jacobians,
@@ -24,6 +25,12 @@ from dmc.planner.guess import dmc_position
 from dmc.rotations import exp_so3, log_so3
 
 EPS = 1e-6
+
+
+@pytest.fixture(params=ROBOTS)
+def model(request, variant_models):
+    """Every physics check here runs on the package's chaser and the three generated ones."""
+    return variant_models[request.param]
 
 
 def _state(rng, model):

@@ -5,16 +5,27 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from conftest import ROBOTS
 from dmc.kinematics import center_of_mass, link_poses
-from dmc.model import DEFAULT_URDF
 from dmc.momentum import base_velocity, momentum_matrices
 
 pin = pytest.importorskip("pinocchio")
 
 
-@pytest.fixture(scope="module")
-def pmodel():
-    return pin.buildModelFromUrdf(str(DEFAULT_URDF), pin.JointModelFreeFlyer())
+@pytest.fixture(params=ROBOTS)
+def robot(request):
+    return request.param
+
+
+@pytest.fixture
+def model(robot, variant_models):
+    """Every check here runs on the package's chaser and the three generated ones."""
+    return variant_models[robot]
+
+
+@pytest.fixture
+def pmodel(model):
+    return pin.buildModelFromUrdf(str(model.urdf_path), pin.JointModelFreeFlyer())
 
 
 def _pin_q(pm, model, p_base, R_base, q):
@@ -104,10 +115,12 @@ def test_momentum_matrices_against_pinocchio(pmodel, model, rng):
         np.testing.assert_allclose(h[3:], L_b, rtol=1e-10, atol=1e-9)
 
 
-def test_planned_motion_has_zero_momentum_in_pinocchio(pmodel, model, paper_plans):
-    """Along every plan, the rates with the base velocity of eq. (1) carry no momentum."""
+def test_planned_motion_has_zero_momentum_in_pinocchio(pmodel, model, robot, robot_plans):
+    """Along every plan (C1 and C4 on each robot's paper's-like scenario), the rates with the
+    base velocity of eq. (1) carry no momentum, and the base attitude stays put."""
     data = pmodel.createData()
-    for case, res in paper_plans.items():
+    for case, res in robot_plans[robot].items():
+        assert res.metrics.max_base_attitude_deviation_rad < 1e-9, (robot, case)
         tr = res.trajectory
         worst, scale = 0.0, 0.0
         for i in range(0, tr.n, 5):
