@@ -109,16 +109,21 @@ class DaskChannel:
                 msg = self._queue.get(timeout=0.5)
             except Exception:  # TimeoutError when idle; a closed client at shutdown
                 continue
-            if msg.get("type") not in ("progress", "done"):
+            if msg.get("type") not in ("progress", "done") or msg.get("final"):
                 self._futures.pop(msg.get("id"), None)
             self._on_message(msg)
 
     def submit(
-        self, kind: str, scenario: dict, warm: list | None = None, robot: dict | None = None
+        self,
+        kind: str,
+        scenario: dict,
+        warm: list | None = None,
+        extra: dict | None = None,
+        interrupt: bool = True,  # on a cluster every newer request stops the running one
     ) -> int:
         rid = next(self.pool._ids)
         self._flag.set(rid)
-        msg = dict({"type": kind, "id": rid, "scenario": scenario, "warm": warm}, **(robot or {}))
+        msg = dict({"type": kind, "id": rid, "scenario": scenario, "warm": warm}, **(extra or {}))
         self._futures[rid] = self.pool.client.submit(
             run_request, msg, self._queue_name, self._flag_name, pure=False, retries=1
         )

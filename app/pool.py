@@ -26,10 +26,15 @@ from typing import Any
 
 from app.worker import KILL_AFTER_S, Message, _serve
 
-#: messages after which a process is free again (``done`` is followed by ``figures``)
+#: messages after which a process is free again (``done`` is followed by ``figures``, except
+#: for a live re-plan's, which says ``"final": True``)
 FINAL = frozenset(
     {"figures", "compared", "sweep_rows", "infeasible", "invalid", "error", "cancelled"}
 )
+
+
+def is_final(msg: Message) -> bool:
+    return msg.get("type") in FINAL or (msg.get("type") == "done" and bool(msg.get("final")))
 
 
 class _Slot:
@@ -101,7 +106,13 @@ class SolverPool:
 
     # -- requests -----------------------------------------------------------------------
     def _submit(
-        self, ch: PoolChannel, kind: str, scenario: dict, warm: Any, robot: dict | None = None
+        self,
+        ch: PoolChannel,
+        kind: str,
+        scenario: dict,
+        warm: Any,
+        extra: dict | None = None,
+        interrupt: bool = True,
     ) -> int:
         rid = next(self._ids)
         stale = None
@@ -111,9 +122,10 @@ class SolverPool:
             old = self._pending.get(ch.id)
             if old is not None:
                 stale = old["id"]
-            self._stop_running(ch.id)
+            if interrupt:
+                self._stop_running(ch.id)
             msg = {"type": kind, "id": rid, "scenario": scenario, "warm": warm}
-            self._pending[ch.id] = dict(msg, **(robot or {}))
+            self._pending[ch.id] = dict(msg, **(extra or {}))
             if ch.id not in self._turn:
                 self._turn.append(ch.id)
             ch.last_id = rid
@@ -178,7 +190,7 @@ class SolverPool:
         with self._cv:
             job = slot.job
             ch = self._channels.get(job[0]) if job is not None else None
-            if job is not None and msg.get("id") == job[1] and msg.get("type") in FINAL:
+            if job is not None and msg.get("id") == job[1] and is_final(msg):
                 slot.job, slot.cancel_at = None, None
                 self._cv.notify_all()
         if ch is not None:
@@ -266,12 +278,20 @@ class PoolChannel:
         self._on_message(msg)
 
     def submit(
-        self, kind: str, scenario: dict, warm: list | None = None, robot: dict | None = None
+        self,
+        kind: str,
+        scenario: dict,
+        warm: list | None = None,
+        extra: dict | None = None,
+        interrupt: bool = True,
     ) -> int:
-        """Queue a ``solve``, ``compare`` or ``sweep`` request; returns its id. Older ones go
-        stale. ``robot``: ``{"urdf": text, "urdf_name": name}`` to plan for another chaser
-        than the package's."""
-        return self.pool._submit(self, kind, scenario, warm, robot)
+        """Queue a ``solve``, ``compare`` or ``sweep`` request; returns its id. A waiting
+        older one goes stale; a running one is stopped unless ``interrupt`` is false (live
+        re-planning: it finishes and its plan is shown while the newer one runs, on another
+        process if one is free). ``extra``: more fields of the request: the chaser's
+        description (``urdf`` text, ``urdf_name``) to plan for another than the package's,
+        ``live`` (skip the charts)."""
+        return self.pool._submit(self, kind, scenario, warm, extra, interrupt)
 
     def cancel(self) -> None:
         """Drop the waiting request and stop the running one (killed if it does not stop)."""

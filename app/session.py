@@ -42,6 +42,7 @@ if TYPE_CHECKING:
     from app.main import Dashboard
 
 DEBOUNCE_S = 0.25
+LIVE_PERIOD_S = 0.1  # [s] while the gizmo is dragged, a new live re-plan at most this often
 TARGET_KEYS = ("tx", "ty", "tz")
 FPS = 30.0
 
@@ -67,6 +68,9 @@ class Session:
         self.traj: Trajectory | None = None
         self.stale_reason: str | None = None
         self.solving_id: int | None = None
+        self._live_ids: set[int] = set()  # live re-plans (gizmo drag) whose plan may still show
+        self._shown_id = 0  # request id of the plan on screen
+        self._last_live = 0.0
         self.compare_rows: dict | None = None
         self.t = 0.0
         self.closed = False
@@ -163,23 +167,36 @@ class Session:
         self._request_solve()
 
     def _on_gizmo(self, event: Any) -> None:
+        """Dragging the grasp point re-plans live: at most every LIVE_PERIOD_S a warm-started
+        solve of the newest position is queued without stopping the one running, and each
+        plan is shown as it lands; on release the final position is solved (with charts)."""
         pos = np.asarray(event.target.position, dtype=float)
         self.scene.set_target(pos, move_gizmo=False)
-        if event.phase != "end":
-            return
         try:
             check_inputs(dict(zip(TARGET_KEYS, pos.tolist(), strict=True)))
         except InputError as exc:
+            if event.phase != "end":
+                return  # the drag may come back into range
             self.ui.input_msg.content = (
                 f"**Grasp point out of range:** {exc}; the gizmo was put back."
             )
             self.scene.set_target(np.array(self.scenario.target))
             return
-        self.write_inputs(self.scenario.with_(target=tuple(float(v) for v in pos)))
-        self.last_input_at = time.perf_counter()
-        self._request_solve(immediate=True)
+        s = self.scenario.with_(target=tuple(float(v) for v in pos))
+        now = time.perf_counter()
+        if event.phase != "end":
+            if now - self._last_live >= LIVE_PERIOD_S:
+                self._last_live = now
+                self.write_inputs(s, move_gizmo=False)
+                self.last_input_at = now
+                self._submit(s, live=True)
+            return
+        self.write_inputs(s)
+        self.last_input_at = now
+        self._debounce.cancel()
+        self._submit(s)
 
-    def write_inputs(self, s: Scenario) -> None:
+    def write_inputs(self, s: Scenario, move_gizmo: bool = True) -> None:
         """Put a scenario's values into the widgets without triggering solves."""
         self._quiet += 1
         try:
@@ -195,7 +212,7 @@ class Session:
             self.ui.case_help.content = f"<small>{CASE_DESCRIPTIONS[s.case]}</small>"
         finally:
             self._quiet -= 1
-        self.scene.set_target(np.array(s.target))
+        self.scene.set_target(np.array(s.target), move_gizmo=move_gizmo)
 
     def apply_scenario(self, s: Scenario, initial_guess: list | None = None) -> None:
         """Load a whole scenario (preset, upload, tour) and solve it; an uploaded file's
@@ -263,9 +280,12 @@ class Session:
         else:
             self._debounce.trigger()
 
-    def _submit(self, scenario: Scenario | None = None, start: list | str | None = None) -> None:
+    def _submit(
+        self, scenario: Scenario | None = None, start: list | str | None = None, live: bool = False
+    ) -> None:
         """Post a solve. ``start``: None warm-starts from the last plan of the same case,
-        "default" uses the default initial guess, a list is the solver's x0."""
+        "default" uses the default initial guess, a list is the solver's x0. ``live`` (a
+        dragged gizmo): the running solve is not stopped, its plan still shows, no charts."""
         if self.closed:
             return
         try:
@@ -282,9 +302,16 @@ class Session:
             and self.result["scenario"]["n_knots"] == s.n_knots
         ):
             warm = self.result["x"]
+        extra = dict(self.robot or {}, live=True) if live else self.robot
         with self._lock:
             self.scenario = s
-            self.solving_id = self.worker.submit("solve", s.to_dict(), warm, self.robot)
+            self.solving_id = self.worker.submit(
+                "solve", s.to_dict(), warm, extra, interrupt=not live
+            )
+            if live:
+                self._live_ids.add(self.solving_id)
+            else:
+                self._live_ids.clear()
         self.events.append(
             (time.perf_counter(), "submit", dict(s.to_dict(), warm=warm is not None))
         )
@@ -335,8 +362,15 @@ class Session:
             self.ui.progress.visible = False
             self.ui.cancel_btn.disabled = True
             return
-        if msg.get("id") != self.solving_id:
-            return  # stale
+        rid = msg.get("id")
+        if rid != self.solving_id and not (rid in self._live_ids and kind in ("done", "figures")):
+            return  # stale (a live re-plan's plan still shows when it lands)
+        if kind == "done" and rid in self._live_ids:
+            if rid is not None and rid < self._shown_id:
+                return  # a newer plan is on screen already
+            self._live_ids.difference_update({i for i in self._live_ids if i < rid})
+        if kind == "done" and rid is not None:
+            self._shown_id = rid
         if kind == "figures":
             self._set_figures(msg["figures"])
             return

@@ -140,7 +140,7 @@ class SweepPanel:
         self._rid = self.channel.submit(
             "sweep",
             {"spec": spec.to_dict(), "digest": spec.digest, "rows": rows},
-            robot=self.session.robot,
+            extra=self.session.robot,
         )
 
     def _on_message(self, msg: dict[str, Any]) -> None:

@@ -93,11 +93,12 @@ def answer(msg: Message, send: Callable[[Message], None], wanted: Callable[[], b
                 "figures": {k: json.loads(f.to_json()) for k, f in figs.items()},
             }
         out["total_s"] = time.perf_counter() - t0
+        out["final"] = True  # no charts follow
         return out
 
     try:
-        if kind == "solve":
-            send(solve_one(msg["scenario"], msg.get("warm"), True))
+        if kind == "solve":  # a live re-plan (gizmo dragged) skips the charts
+            send(solve_one(msg["scenario"], msg.get("warm"), not msg.get("live")))
         elif kind == "sweep":  # a line of a dashboard sweep (dmc.sweep.rows)
             job = msg["scenario"]
             records = solve_batch(
@@ -210,10 +211,15 @@ class SolveWorker:
         return self._pool.restarts
 
     def submit(
-        self, kind: str, scenario: dict, warm: list | None = None, robot: dict | None = None
+        self,
+        kind: str,
+        scenario: dict,
+        warm: list | None = None,
+        extra: dict | None = None,
+        interrupt: bool = True,
     ) -> int:
         """Queue a ``solve`` or ``compare`` request; returns its id. Older requests go stale."""
-        return self._channel.submit(kind, scenario, warm, robot)
+        return self._channel.submit(kind, scenario, warm, extra, interrupt)
 
     def cancel(self) -> None:
         """Stop the running solve; kill the worker if it does not stop in time."""

@@ -5,7 +5,11 @@
   Enter pressed; measured on the server (input event -> frame 0 of the new plan sent, debounce
   included) and in the browser (Enter -> the new "Solved" status rendered).
 
-    python benchmarks/bench_dashboard.py [--trials 10]
+* live re-planning while the grasp point is dragged (``--drag``): the gizmo's drag events
+  (30 per second, as viser sends them) move the grasp point 4 cm over 4 s in C1 and in C2; the
+  number of new plans shown during the drag, per second.
+
+    python benchmarks/bench_dashboard.py [--trials 10] [--drag]
 """
 
 from __future__ import annotations
@@ -29,7 +33,10 @@ def main() -> None:
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--trials", type=int, default=10)
+    ap.add_argument("--drag", action="store_true", help="only the live re-planning drag")
     a = ap.parse_args()
+    if a.drag:
+        return drag()
     dash = Dashboard(port=0)
     dash.default_plan(timeout=120)
     loads, server_lat, browser_lat = [], [], []
@@ -67,6 +74,85 @@ def main() -> None:
     print(f"input -> first new frame (server side): {_stats(server_lat)}")
     print(f"input -> new plan rendered (browser):   {_stats(browser_lat)}")
     print("(C2, paper scenario, warm-started; debounce 0.25 s included)")
+
+
+def drag(seconds: float = 4.0, rate_hz: float = 30.0) -> None:
+    """Plans per second shown during a drag of the gizmo (see the module docstring), first
+    with a bare websocket client (viser's protocol, nothing rendered: the server's own rate),
+    then with headless Chromium rendering the scene on the same two cores."""
+    _drag("websocket client", seconds, rate_hz, browser=False)
+    _drag("headless Chromium", seconds, rate_hz, browser=True)
+
+
+def _drag(label: str, seconds: float, rate_hz: float, browser: bool) -> None:
+    import threading
+    from types import SimpleNamespace
+
+    import numpy as np
+    from app.browser import websocket_tab
+    from app.main import Dashboard
+
+    from dmc import PAPER_SCENARIO
+
+    dash = Dashboard(port=0)
+    dash.default_plan(timeout=120)
+    stop = threading.Event()
+    with sync_playwright() as p:
+        if browser:
+            chromium = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+            page = chromium.new_page(viewport={"width": 1500, "height": 1000})
+            page.goto(dash.url)
+            page.get_by_text("Solved C2").first.wait_for(timeout=60_000)
+        else:
+            url = dash.url.replace("http://", "ws://")
+            threading.Thread(target=websocket_tab, args=(url, stop), daemon=True).start()
+        end = time.monotonic() + 60
+        while not dash.sessions and time.monotonic() < end:
+            time.sleep(0.1)
+        time.sleep(2.0)
+        session = next(iter(dash.sessions.values()))
+        for case in ("C1", "C2"):
+            n = session.plans_shown
+            session.apply_scenario(PAPER_SCENARIO.with_(case=case))
+            assert session.wait_for_plan(n + 1, timeout=120)
+            time.sleep(3.0)  # its charts
+            start = np.array(PAPER_SCENARIO.target)
+            n0, t0 = session.plans_shown, time.perf_counter()
+            k = 0
+            while time.perf_counter() - t0 < seconds:
+                a = (time.perf_counter() - t0) / seconds
+                pos = tuple(float(x) for x in start + a * np.array([0.04, 0.0, 0.0]))
+                session._on_gizmo(
+                    SimpleNamespace(target=SimpleNamespace(position=pos), phase="update")
+                )
+                k += 1
+                time.sleep(max(0.0, t0 + k / rate_hz - time.perf_counter()))
+            shown = session.plans_shown - n0
+            elapsed = time.perf_counter() - t0
+            end = SimpleNamespace(target=SimpleNamespace(position=pos), phase="end")
+            session._on_gizmo(end)
+            ok = session.wait_for_plan(session.plans_shown + 1, timeout=60)
+            if not ok:
+                print(
+                    "events",
+                    [
+                        (
+                            round(e[0] - t0, 2),
+                            e[1],
+                            e[2].get("id") if isinstance(e[2], dict) else None,
+                        )
+                        for e in session.events[-40:]
+                    ],
+                )
+            print(
+                f"{label}, {case}: {shown} plans shown during a {elapsed:.1f} s drag = "
+                f"{shown / elapsed:.2f} plans/s ({k} drag events)",
+                flush=True,
+            )
+        if browser:
+            chromium.close()
+    stop.set()
+    dash.stop()
 
 
 if __name__ == "__main__":

@@ -300,21 +300,37 @@ def test_out_of_range_input_is_refused_with_a_message(browser, dash):
     page.close()
 
 
-def test_gizmo_drag_end_replans_at_the_new_grasp_point(browser, dash):
-    """The gizmo's drag events (as viser delivers them) move the target; the plan follows on
-    release only."""
+def test_dragging_the_gizmo_replans_live(browser, dash):
+    """The gizmo's drag events (as viser delivers them, 30 per second) re-plan while the hand
+    moves: several warm-started plans arrive before release, each for a grasp point on the
+    drag; release solves the final position (with charts) and the sliders follow."""
     from types import SimpleNamespace
+
+    from dmc import PAPER_SCENARIO
 
     page, session = _open(browser, dash)
     n = session.plans_shown
-    target = SimpleNamespace(position=(1.78, -1.82, 1.71))
-    session._on_gizmo(SimpleNamespace(target=target, phase="update"))
-    time.sleep(0.6)
-    assert not [e for e in session.events if e[1] == "submit"]
-    session._on_gizmo(SimpleNamespace(target=target, phase="end"))
+    session.apply_scenario(PAPER_SCENARIO.with_(case="C1"))
     assert session.wait_for_plan(n + 1, timeout=60)
-    assert session.result["scenario"]["target"] == [1.78, -1.82, 1.71]
-    assert float(session.ui.inputs["tx"].value) == 1.78  # the sliders follow the gizmo
+    time.sleep(2.0)
+    n0, t0, k = session.plans_shown, time.perf_counter(), 0
+    while time.perf_counter() - t0 < 4.0:
+        x = 1.8 + 0.04 * (time.perf_counter() - t0) / 4.0
+        pos = (x, -1.82, 1.71)
+        session._on_gizmo(SimpleNamespace(target=SimpleNamespace(position=pos), phase="update"))
+        k += 1
+        time.sleep(max(0.0, t0 + k / 30.0 - time.perf_counter()))
+    during = session.plans_shown - n0
+    shown = session.result["scenario"]["target"]
+    assert during >= 2, during  # plans arrived while dragging
+    assert 1.8 < shown[0] <= x and shown[1:] == [-1.82, 1.71]
+    assert float(session.ui.inputs["tx"].value) == pytest.approx(x, abs=0.01)  # follows the hand
+    session._on_gizmo(SimpleNamespace(target=SimpleNamespace(position=pos), phase="end"))
+    _wait(
+        lambda: session.result["scenario"]["target"] == list(pos), timeout=60,
+        what="the plan at the release point",
+    )  # fmt: skip
+    _wait(lambda: session._figs["torque"].fig.get("data"), what="its charts")
     page.close()
 
 
