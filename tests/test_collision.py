@@ -313,7 +313,7 @@ def test_speed_limits_from_the_urdf_hold(model, tmp_path):
     text = DEFAULT_URDF.read_text().replace('velocity="0.2"', 'velocity="0.011"')
     text = text.replace('velocity="600"', 'velocity="28"')
     path = tmp_path / "slow.urdf"
-    path.write_text(text.replace('filename="meshes/', f'filename="{DEFAULT_URDF.parent}/meshes/'))
+    path.write_text(text)  # its meshes are not next to it: drawn from the shapes
     slow = ChaserModel.from_urdf(path)
     assert np.all(slow.dq_max[slow.arm] == 0.011) and np.all(slow.dq_max[slow.wheels] == 28)
     fast = plan(model, s.with_(case="C1"))

@@ -213,3 +213,32 @@ def test_bad_inputs_name_the_field(model, changes, field, text):
     with pytest.raises(InputError, match=text) as exc:
         build_problem(model, PAPER_SCENARIO.with_(**changes))
     assert exc.value.field == field
+
+
+def test_a_detour_finds_the_plan_the_straight_route_misses(model):
+    """C2 to (1.754, -2.027, 1.474) m: from the straight joint path SLSQP ends over the torque
+    limit; before calling the request infeasible, ``plan`` tries the joint path of the flyable
+    C1 plan, which detours, and finds a plan that keeps every limit."""
+    from dmc import InfeasiblePlanError
+    from dmc.planner.problem import build_problem
+    from dmc.planner.solve import solve
+
+    s = PAPER_SCENARIO.with_(case="C2", target=(1.754, -2.027, 1.474))
+    with pytest.raises(InfeasiblePlanError):
+        solve(build_problem(model, s, start="straight"))
+    res = plan(model, s)
+    m = res.metrics
+    assert m.final_position_error_m < 1e-3 and m.max_abs_tau_Nm <= s.tau_max * (1 + 1e-6)
+    assert m.min_clearance_m >= s.clearance - 5e-4
+    assert m.max_base_attitude_deviation_rad < 1e-9
+
+
+def test_an_infeasible_answer_says_which_starts_were_tried(model):
+    s = PAPER_SCENARIO.with_(case="C2", target=(1.767, -1.563, 1.899))
+    from dmc import InfeasiblePlanError
+
+    with pytest.raises(
+        InfeasiblePlanError,
+        match="starts tried: the case's initial guess, the joint path of the flyable C1 plan",
+    ):
+        plan(model, s)

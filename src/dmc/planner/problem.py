@@ -655,6 +655,7 @@ def build_problem(
     warm_start: Array | None = None,
     frozen: tuple[int, ...] = (),
     reach_hint: Array | None = None,
+    start: str = "auto",
 ) -> Problem:
     """Validate the scenario, check the target is reachable, and set up the problem.
 
@@ -664,6 +665,10 @@ def build_problem(
         frozen: C1 only: arm joints (0-based) held at their initial angles.
         reach_hint: (7,) [rad] a clear reaching configuration already found for this request
             (the guess then heads there instead of searching for one).
+        start: the initial guess when there is no warm start: "auto" (the case's own: the
+            corridor for a spinning target, the flyable C1 path for C3 and C4, else the
+            straight joint path), "straight" (the smooth joint path to the reaching
+            configuration) or "flyable" (the joint path of the C1 plan; C1 itself: straight).
     Raises:
         InputError: a field of the scenario is invalid.
         InfeasiblePlanError: the target is out of reach (constraint "reach"), or the grasp point
@@ -736,7 +741,11 @@ def build_problem(
         prob.x0 = np.asarray(warm_start, dtype=float).copy()
     else:
         path = None
-        if s.case in ("C1", "C4") and prob.motion.spinning:
+        if start == "flyable" and s.case != "C1":
+            path = flyable_path(prob)
+        elif start != "auto":
+            pass
+        elif s.case in ("C1", "C4") and prob.motion.spinning:
             path = corridor_path(prob)  # C4 follows any joint path: no C1 solve needed
         elif prob.motion.spinning or (s.avoid_collisions and s.case in ("C3", "C4")):
             path = flyable_path(prob)

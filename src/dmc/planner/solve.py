@@ -332,19 +332,60 @@ def check_feasible(problem: Problem, traj: Trajectory, m: Metrics, report: Solve
 
 
 def plan(model, scenario: Scenario, warm_start: NDArray | None = None, **kw) -> PlanResult:
-    """Build and solve in one call (``build_problem`` then :func:`solve`). A warm start that
-    leads nowhere feasible is not the last word: the request is solved again from the default
-    initial guess before it is called infeasible."""
+    """Build and solve in one call (``build_problem`` then :func:`solve`).
+
+    An infeasibility found by solving is not the last word until the other starts an expert
+    would try have failed too: a warm start that leads nowhere is followed by the case's own
+    initial guess, and that by the other one (the straight joint path, or the joint path of
+    the flyable C1 plan, which detours around the chaser's body and joint limits; C4 follows
+    it exactly with its null-space term). The error raised is the first start's, saying what
+    else was tried. Requests refused before solving (out of reach, inside the body, a case
+    that cannot match the orientation) are refused at once."""
     from dmc.planner.problem import build_problem
 
     t0 = time.perf_counter()
     prob = build_problem(model, scenario, warm_start)
     warm = warm_start is not None and len(prob.x0) == len(warm_start)
-    if not warm:
+    first: InfeasiblePlanError | None = None
+    tried = []
+    if warm:
+        try:  # a warm start is near or nowhere: give it a short leash
+            leash = min(kw.get("maxiter", WARM_MAXITER), WARM_MAXITER)
+            return solve(prob, warm_started=True, t_start=t0, **dict(kw, maxiter=leash))
+        except InfeasiblePlanError:
+            tried.append("the previous plan")
+        prob = build_problem(model, scenario)
+    try:
         return solve(prob, t_start=t0, **kw)
-    try:  # a warm start is near or nowhere: give it a short leash
-        leash = min(kw.get("maxiter", WARM_MAXITER), WARM_MAXITER)
-        return solve(prob, warm_started=True, t_start=t0, **dict(kw, maxiter=leash))
-    except InfeasiblePlanError:
-        pass
-    return solve(build_problem(model, scenario), t_start=t0, **kw)
+    except InfeasiblePlanError as exc:
+        first = exc
+        tried.append("the case's initial guess")
+    other = _other_start(prob)
+    if other is not None and first.report is not None:
+        try:
+            return solve(build_problem(model, scenario, start=other), t_start=t0, **kw)
+        except InfeasiblePlanError:
+            tried.append(START_NAMES[other])
+    raise InfeasiblePlanError(
+        first.constraint,
+        first.violation,
+        f"{first} (starts tried: {', '.join(tried)})",
+        first.report,
+    )
+
+
+START_NAMES = {
+    "straight": "the straight joint path",
+    "flyable": "the joint path of the flyable C1 plan",
+}
+
+
+def _other_start(prob: Problem) -> str | None:
+    """The start not yet tried for this problem (None: there is none)."""
+    s = prob.scenario
+    if s.case == "C1":
+        return None
+    uses_flyable = prob.motion.spinning or (s.avoid_collisions and s.case in ("C3", "C4"))
+    if s.case == "C4" and prob.motion.spinning:
+        return "flyable"  # it started on the corridor
+    return "straight" if uses_flyable else "flyable"
