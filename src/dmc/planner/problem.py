@@ -33,7 +33,6 @@ from numpy.typing import ArrayLike, NDArray
 
 from dmc import _kernels
 from dmc.capture import (
-    FIXTURE_APPROACH_AXIS,
     TargetMotion,
     ee_axis_and_rate,
     perpendicular_basis,
@@ -42,7 +41,6 @@ from dmc.capture import (
 from dmc.collision import (
     CollisionModel,
     collision_model,
-    depth_in_base,
     signed_distances,
     sphere_distances,
 )
@@ -56,14 +54,12 @@ from dmc.errors import InfeasiblePlanError
 from dmc.kinematics import link_poses
 from dmc.model import ChaserModel
 from dmc.momentum import dmc_kinematics, kernel_constants
-from dmc.planner.guess import (
-    check_reachable,
-    clear_reach_configuration,
-    smooth_step,
-    track_path,
-)
+from dmc.planner.guess import check_reachable
 from dmc.planner.profiles import RateBasis
+from dmc.planner.refusals import check_grasp_point, check_start_clearance
 from dmc.planner.scenario import Scenario, check_scenario
+from dmc.planner.screening import screen_items, screen_limits
+from dmc.planner.starts import clear_reach, corridor_path, flyable_path, initial_guess
 from dmc.rollout import dmc_trajectory
 from dmc.rotations import wxyz_from_matrix
 from dmc.trajectory import Trajectory
@@ -79,20 +75,6 @@ JOINT_MARGIN = 1e-4  # [rad] planned angles keep this far inside the limits
 INNER = 1.0 - 2e-4
 SCALE = {"arm": 0.01, "wheel": 10.0, "zeta": 0.01}  # typical rates [rad/s] of each profile
 MAX_OPT_STEPS = 200  # RK4 steps the optimizer integrates eq. (3) with (C2-C4)
-#: [m] a (sample, pair) joins the clearance constraints when it comes this close (beyond the
-#: clearance) along the starting motion; the solve adds any that come close later.
-SCREEN_M = 0.06
-SCREEN_SAMPLES = 3
-LIMIT_SCREEN_RAD = 0.35  # [rad] joint-limit rows are constrained within this of the limit
-RATE_SCREEN = 1 / 3  # speed rows are constrained above this fraction of the limit
-GUESS_MARGIN_M = 0.02  # [m] the guess's reaching configuration keeps clearance + this
-#: a spinning target is met along its fixture's approach axis: the guess follows the axis,
-#: turning with the target, from CORRIDOR_BACK_M back, over the last CORRIDOR_FRACTION of t_f
-#: or while the target turns CORRIDOR_TURN_RAD, whichever is shorter (a grasp point near the
-#: edge of the workspace is within reach only near t_f)
-CORRIDOR_FRACTION = 0.3
-CORRIDOR_TURN_RAD = np.radians(15.0)
-CORRIDOR_BACK_M = 0.25
 
 
 class Evaluation(NamedTuple):
@@ -736,7 +718,7 @@ def build_problem(
         if reach_hint is not None:
             prob.q_reach = np.asarray(reach_hint, dtype=float)
         elif not warm:
-            _clear_reach(prob)
+            clear_reach(prob)
     if warm:
         prob.x0 = np.asarray(warm_start, dtype=float).copy()
     else:
@@ -749,7 +731,7 @@ def build_problem(
             path = corridor_path(prob)  # C4 follows any joint path: no C1 solve needed
         elif prob.motion.spinning or (s.avoid_collisions and s.case in ("C3", "C4")):
             path = flyable_path(prob)
-        prob.x0 = _initial_guess(prob, path)
+        prob.x0 = initial_guess(prob, path)
     if s.avoid_collisions:
         prob.active_items = screen_items(prob, prob.x0)
     limits = prob.evaluate(prob.x0).limits
@@ -757,181 +739,3 @@ def build_problem(
     prob.limit_rows = screen_limits(prob, limits)
     prob.reset()
     return prob
-
-
-def limit_thresholds(prob: Problem, n_rows: int) -> Array:
-    """(rows,) per base inequality row: a row is constrained while its margin is below this
-    (torque rows always; joint limits within LIMIT_SCREEN_RAD; speeds over a third of the
-    limit)."""
-    n_tau = 2 * 3 * (len(prob.t) - 1)
-    n_q = 2 * 7 * len(prob.t_opt)
-    thr = np.full(n_rows, np.inf)
-    thr[n_tau : n_tau + n_q] = LIMIT_SCREEN_RAD
-    thr[n_tau + n_q :] = 1.0 - RATE_SCREEN
-    return thr
-
-
-def screen_limits(prob: Problem, limits: Array, keep: Array | None = None) -> Array:
-    """The base rows to constrain, given every margin at some x (and rows to keep)."""
-    rows = limits < limit_thresholds(prob, len(limits))
-    return rows if keep is None else rows | keep
-
-
-def _clear_reach(prob: Problem) -> None:
-    """Replace the guess's reaching configuration by one that keeps the clearance (with some
-    room to spare if it can), when there is one."""
-    s, model, chains = prob.scenario, prob.model, prob.chains
-    R_t, p_t, r_g0 = prob.target_R, prob.target_p, prob.r_g0
-    moving = tuple(j for j in range(7) if j not in prob.frozen)
-    joints = moving if prob.pivots is None else prob.pivots
-    all_pairs = np.column_stack(
-        [np.zeros(prob.chains.n_pairs, np.int64), np.arange(prob.chains.n_pairs)]
-    )
-
-    def at(q: Array) -> tuple[Array, Array]:
-        return sphere_distances(chains, model, q[None], all_pairs, R_t, p_t, r_g0)
-
-    q0 = np.asarray(s.q0_arm, dtype=float)
-    # a spinning target is met along its fixture's axis even when that is not required
-    aligned = (s.match_orientation or prob.motion.spinning) and len(joints) >= 5
-    axis = prob.motion.desired_axis if aligned else None
-    margins = (s.clearance + GUESS_MARGIN_M, s.clearance)
-    target = np.asarray(s.target)
-    clear = clear_reach_configuration(model, q0, target, joints, at, margins, axis=axis)
-    if clear is None and axis is not None and not s.match_orientation:
-        clear = clear_reach_configuration(model, q0, target, joints, at, margins)
-    if clear is not None:  # else the optimizer starts from the plain reach and tries its best
-        prob.q_reach = clear.q_arm
-
-
-def check_grasp_point(model: ChaserModel, s: Scenario) -> None:
-    """Refuse a grasp point inside the chaser's body, or so close to it that the gripper
-    around the grasp point cannot keep the clearance (before any solving)."""
-    cm = collision_model(model, s.target_body)
-    d = depth_in_base(model, np.asarray(s.target))
-    where = np.round(np.asarray(s.target, dtype=float), 4).tolist()
-    if d < 0:
-        raise InfeasiblePlanError(
-            "collision",
-            -d,
-            f"the grasp point {where} m is inside the chaser's body by {-d:.3f} m",
-        )
-    need = s.clearance + cm.ee_inner_radius
-    if d < need:
-        raise InfeasiblePlanError(
-            "collision",
-            need - d,
-            f"the grasp point {where} m is {d:.3f} m from the chaser's body: the gripper around "
-            f"it ({cm.ee_inner_radius:.3f} m) and the clearance ({s.clearance:g} m) need "
-            f"{need:.3f} m",
-        )
-
-
-def check_start_clearance(prob: Problem) -> None:
-    """The start (t = 0) cannot move: refuse a start that already breaks the clearance."""
-    s = prob.scenario
-    D = prob.distances(np.asarray(s.q0_arm, dtype=float), 0.0)[0]
-    k = int(np.argmin(D))
-    if D[k] < s.clearance:
-        a, b = prob.collision.pair_bodies[k]
-        raise InfeasiblePlanError(
-            "collision",
-            s.clearance - float(D[k]),
-            f"at t = 0 s {a} and {b} are already {D[k]:.3f} m apart, inside the clearance "
-            f"{s.clearance:g} m: change the initial arm angles, the grasp point or the clearance",
-        )
-
-
-def screen_items(prob: Problem, x: Array, keep: Array | None = None) -> Array:
-    """(sample, chain pair) items to constrain: those within clearance + SCREEN_M along the
-    motion of x on the optimizer grid, widened by SCREEN_SAMPLES samples either side (the
-    motion changes while it is optimized), t = 0 excepted; joined with ``keep``."""
-    D = prob.chain_distances(prob.q_opt(x), prob.t_opt)  # (N, P)
-    near = D < prob.scenario.clearance + SCREEN_M
-    wide = near.copy()
-    for k in range(1, SCREEN_SAMPLES + 1):
-        wide[k:] |= near[:-k]
-        wide[:-k] |= near[k:]
-    wide[0] = False
-    items = np.argwhere(wide)
-    if keep is not None and len(keep):
-        items = np.unique(np.vstack([items, keep]), axis=0)
-    return np.ascontiguousarray(items, dtype=np.int64)
-
-
-def _initial_guess(prob: Problem, path: tuple[Array, Array] | None = None) -> Array:
-    """A joint path expressed in the case's variables: arm rates (C1), the wheel rates eq. (4)
-    gives for it (C2, C3), and those plus ζ̇ = the path's own rates (C4, which then reproduces
-    the path exactly). The path: ``(q, dq)`` on the output samples, or by default the smooth
-    rest-to-rest joint path from φ_m(t_0) to the reaching configuration."""
-    s = prob.scenario
-    t = prob.t
-    if path is None:
-        step, ds = smooth_step(t / s.t_f)
-        delta = prob.q_reach - np.asarray(s.q0_arm)
-        q, dq = np.asarray(s.q0_arm) + np.outer(step, delta), np.outer(ds / s.t_f, delta)
-    else:
-        q, dq = path
-    if prob.case == "C1":
-        return prob.pack([prob.basis.fit(t, dq)])
-    K = dmc_kinematics(prob.model, q)
-    u = wheel_rates_from_arm(K.Ht_bm, K.Ht_br, dq)
-    blocks = [prob.basis.fit(t, u)]
-    if prob.case == "C4":
-        blocks.append(prob.basis.fit(t, dq))
-    return prob.pack(blocks)
-
-
-def flyable_path(prob: Problem) -> tuple[Array, Array] | None:
-    """The joint path (q, dq) of the C1 plan of the same request, moving only the joints the
-    case moves (C3: its three pivots), or None if C1 finds none. C1 plans without integrating
-    anything, so this is a cheap, clear, smooth start for the wheel-rate cases: C4 and C3
-    follow such a path exactly (C3's basic solution returns the pivots' rates of eq. (4)), C2
-    as closely as the pseudoinverse lets it."""
-    from dmc.planner.solve import solve
-
-    s = prob.scenario
-    try:
-        sub = build_problem(
-            prob.model, s.with_(case="C1"), frozen=_frozen(prob), reach_hint=prob.q_reach
-        )
-        res = solve(sub)
-    except InfeasiblePlanError:
-        return None
-    return res.trajectory.q_arm, res.trajectory.dq_arm
-
-
-def corridor_path(prob: Problem) -> tuple[Array, Array]:
-    """A joint path (q, dq) on the output samples that meets a spinning target as a pilot
-    would: a smooth joint motion to a point CORRIDOR_BACK_M back along the fixture's approach
-    axis shortly before t_f, then along that axis as it turns with the target, the
-    gripper pointing along it, to the grasp point at t_f (tracked by differential inverse
-    kinematics under DMC; see CORRIDOR_TURN_RAD)."""
-    s, model, t = prob.scenario, prob.model, prob.t
-    joints = (
-        prob.pivots
-        if prob.pivots is not None
-        else tuple(j for j in range(7) if j not in prob.frozen)
-    )
-    q0 = np.asarray(s.q0_arm, dtype=float)
-    R, p = prob.target_poses(t)
-    D = R @ FIXTURE_APPROACH_AXIS  # (N, 3)
-    rate = float(np.linalg.norm(prob.motion.spin))
-    span = min(CORRIDOR_FRACTION * s.t_f, CORRIDOR_TURN_RAD / rate if rate > 0 else np.inf)
-    k_c = min(int(np.searchsorted(t, s.t_f - span)), len(t) - 2)
-    tau = np.clip((t - t[k_c]) / (s.t_f - t[k_c]), 0.0, 1.0)
-    back = CORRIDOR_BACK_M * (1.0 - smooth_step(tau)[0])
-    pos = p - back[:, None] * D
-    axes = D if len(joints) >= 5 else None
-    # the corridor is tracked backwards from the clear reaching configuration at t_f, so the
-    # two phases meet on its branch of the inverse kinematics
-    back_axes = None if axes is None else axes[k_c:][::-1]
-    q = np.empty((len(t), 7))
-    q[k_c:] = track_path(model, prob.q_reach, q0, pos[k_c:][::-1], back_axes, joints)[::-1]
-    step, _ = smooth_step(np.clip(t[: k_c + 1] / t[k_c], 0.0, 1.0))
-    q[: k_c + 1] = q0 + np.outer(step, q[k_c] - q0)
-    return q, np.asarray(np.gradient(q, t, axis=0))
-
-
-def _frozen(prob: Problem) -> tuple[int, ...]:
-    return () if prob.pivots is None else tuple(j for j in range(7) if j not in prob.pivots)

@@ -29,8 +29,9 @@ from dmc.capture import ANG_RATE_TOL, AXIS_TOL_DEG
 from dmc.collision import Clearance, least_clearance
 from dmc.errors import CancelledError, InfeasiblePlanError
 from dmc.metrics import Metrics, plan_metrics
-from dmc.planner.problem import Problem, limit_thresholds, screen_items, screen_limits
+from dmc.planner.problem import Problem
 from dmc.planner.scenario import Scenario
+from dmc.planner.screening import limit_thresholds, screen_items, screen_limits
 from dmc.trajectory import Trajectory
 
 POS_TOL = 1e-3  # [m] eq. (5)

@@ -1,0 +1,56 @@
+"""Which constraint rows the optimizer sees: the clearance items (sample, pair) and the
+joint-limit and speed rows that come near along a motion (the rest are far and are checked
+after the solve, which adds any that came near and solves again)."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from dmc.planner.problem import Problem
+
+Array = NDArray
+#: [m] a (sample, pair) joins the clearance constraints when it comes this close (beyond the
+#: clearance) along the starting motion; the solve adds any that come close later.
+SCREEN_M = 0.06
+SCREEN_SAMPLES = 3
+LIMIT_SCREEN_RAD = 0.35  # [rad] joint-limit rows are constrained within this of the limit
+RATE_SCREEN = 1 / 3  # speed rows are constrained above this fraction of the limit
+
+
+def limit_thresholds(prob: Problem, n_rows: int) -> Array:
+    """(rows,) per base inequality row: a row is constrained while its margin is below this
+    (torque rows always; joint limits within LIMIT_SCREEN_RAD; speeds over a third of the
+    limit)."""
+    n_tau = 2 * 3 * (len(prob.t) - 1)
+    n_q = 2 * 7 * len(prob.t_opt)
+    thr = np.full(n_rows, np.inf)
+    thr[n_tau : n_tau + n_q] = LIMIT_SCREEN_RAD
+    thr[n_tau + n_q :] = 1.0 - RATE_SCREEN
+    return thr
+
+
+def screen_limits(prob: Problem, limits: Array, keep: Array | None = None) -> Array:
+    """The base rows to constrain, given every margin at some x (and rows to keep)."""
+    rows = limits < limit_thresholds(prob, len(limits))
+    return rows if keep is None else rows | keep
+
+
+def screen_items(prob: Problem, x: Array, keep: Array | None = None) -> Array:
+    """(sample, chain pair) items to constrain: those within clearance + SCREEN_M along the
+    motion of x on the optimizer grid, widened by SCREEN_SAMPLES samples either side (the
+    motion changes while it is optimized), t = 0 excepted; joined with ``keep``."""
+    D = prob.chain_distances(prob.q_opt(x), prob.t_opt)  # (N, P)
+    near = D < prob.scenario.clearance + SCREEN_M
+    wide = near.copy()
+    for k in range(1, SCREEN_SAMPLES + 1):
+        wide[k:] |= near[:-k]
+        wide[:-k] |= near[k:]
+    wide[0] = False
+    items = np.argwhere(wide)
+    if keep is not None and len(keep):
+        items = np.unique(np.vstack([items, keep]), axis=0)
+    return np.ascontiguousarray(items, dtype=np.int64)

@@ -1,0 +1,137 @@
+"""Where the optimizer starts: the reaching configuration the guess heads to (kept clear of
+the bodies), and the joint paths expressed in each case's variables: the straight joint path,
+the flyable C1 plan's path (a detour C3 and C4 follow exactly), and the corridor that meets a
+spinning target along its handle's approach axis."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from dmc.capture import FIXTURE_APPROACH_AXIS
+from dmc.collision import sphere_distances
+from dmc.dmc_maps import wheel_rates_from_arm
+from dmc.errors import InfeasiblePlanError
+from dmc.momentum import dmc_kinematics
+from dmc.planner.guess import clear_reach_configuration, smooth_step, track_path
+
+if TYPE_CHECKING:
+    from dmc.planner.problem import Problem
+
+Array = NDArray
+GUESS_MARGIN_M = 0.02  # [m] the guess's reaching configuration keeps clearance + this
+#: a spinning target is met along its fixture's approach axis: the guess follows the axis,
+#: turning with the target, from CORRIDOR_BACK_M back, over the last CORRIDOR_FRACTION of t_f
+#: or while the target turns CORRIDOR_TURN_RAD, whichever is shorter (a grasp point near the
+#: edge of the workspace is within reach only near t_f)
+CORRIDOR_FRACTION = 0.3
+CORRIDOR_TURN_RAD = np.radians(15.0)
+CORRIDOR_BACK_M = 0.25
+
+
+def clear_reach(prob: Problem) -> None:
+    """Replace the guess's reaching configuration by one that keeps the clearance (with some
+    room to spare if it can), when there is one."""
+    s, model, chains = prob.scenario, prob.model, prob.chains
+    R_t, p_t, r_g0 = prob.target_R, prob.target_p, prob.r_g0
+    moving = tuple(j for j in range(7) if j not in prob.frozen)
+    joints = moving if prob.pivots is None else prob.pivots
+    all_pairs = np.column_stack(
+        [np.zeros(prob.chains.n_pairs, np.int64), np.arange(prob.chains.n_pairs)]
+    )
+
+    def at(q: Array) -> tuple[Array, Array]:
+        return sphere_distances(chains, model, q[None], all_pairs, R_t, p_t, r_g0)
+
+    q0 = np.asarray(s.q0_arm, dtype=float)
+    # a spinning target is met along its fixture's axis even when that is not required
+    aligned = (s.match_orientation or prob.motion.spinning) and len(joints) >= 5
+    axis = prob.motion.desired_axis if aligned else None
+    margins = (s.clearance + GUESS_MARGIN_M, s.clearance)
+    target = np.asarray(s.target)
+    clear = clear_reach_configuration(model, q0, target, joints, at, margins, axis=axis)
+    if clear is None and axis is not None and not s.match_orientation:
+        clear = clear_reach_configuration(model, q0, target, joints, at, margins)
+    if clear is not None:  # else the optimizer starts from the plain reach and tries its best
+        prob.q_reach = clear.q_arm
+
+
+def initial_guess(prob: Problem, path: tuple[Array, Array] | None = None) -> Array:
+    """A joint path expressed in the case's variables: arm rates (C1), the wheel rates eq. (4)
+    gives for it (C2, C3), and those plus ζ̇ = the path's own rates (C4, which then reproduces
+    the path exactly). The path: ``(q, dq)`` on the output samples, or by default the smooth
+    rest-to-rest joint path from φ_m(t_0) to the reaching configuration."""
+    s = prob.scenario
+    t = prob.t
+    if path is None:
+        step, ds = smooth_step(t / s.t_f)
+        delta = prob.q_reach - np.asarray(s.q0_arm)
+        q, dq = np.asarray(s.q0_arm) + np.outer(step, delta), np.outer(ds / s.t_f, delta)
+    else:
+        q, dq = path
+    if prob.case == "C1":
+        return prob.pack([prob.basis.fit(t, dq)])
+    K = dmc_kinematics(prob.model, q)
+    u = wheel_rates_from_arm(K.Ht_bm, K.Ht_br, dq)
+    blocks = [prob.basis.fit(t, u)]
+    if prob.case == "C4":
+        blocks.append(prob.basis.fit(t, dq))
+    return prob.pack(blocks)
+
+
+def flyable_path(prob: Problem) -> tuple[Array, Array] | None:
+    """The joint path (q, dq) of the C1 plan of the same request, moving only the joints the
+    case moves (C3: its three pivots), or None if C1 finds none. C1 plans without integrating
+    anything, so this is a cheap, clear, smooth start for the wheel-rate cases: C4 and C3
+    follow such a path exactly (C3's basic solution returns the pivots' rates of eq. (4)), C2
+    as closely as the pseudoinverse lets it."""
+    from dmc.planner.problem import build_problem
+    from dmc.planner.solve import solve
+
+    s = prob.scenario
+    try:
+        sub = build_problem(
+            prob.model, s.with_(case="C1"), frozen=_frozen(prob), reach_hint=prob.q_reach
+        )
+        res = solve(sub)
+    except InfeasiblePlanError:
+        return None
+    return res.trajectory.q_arm, res.trajectory.dq_arm
+
+
+def corridor_path(prob: Problem) -> tuple[Array, Array]:
+    """A joint path (q, dq) on the output samples that meets a spinning target as a pilot
+    would: a smooth joint motion to a point CORRIDOR_BACK_M back along the fixture's approach
+    axis shortly before t_f, then along that axis as it turns with the target, the
+    gripper pointing along it, to the grasp point at t_f (tracked by differential inverse
+    kinematics under DMC; see CORRIDOR_TURN_RAD)."""
+    s, model, t = prob.scenario, prob.model, prob.t
+    joints = (
+        prob.pivots
+        if prob.pivots is not None
+        else tuple(j for j in range(7) if j not in prob.frozen)
+    )
+    q0 = np.asarray(s.q0_arm, dtype=float)
+    R, p = prob.target_poses(t)
+    D = R @ FIXTURE_APPROACH_AXIS  # (N, 3)
+    rate = float(np.linalg.norm(prob.motion.spin))
+    span = min(CORRIDOR_FRACTION * s.t_f, CORRIDOR_TURN_RAD / rate if rate > 0 else np.inf)
+    k_c = min(int(np.searchsorted(t, s.t_f - span)), len(t) - 2)
+    tau = np.clip((t - t[k_c]) / (s.t_f - t[k_c]), 0.0, 1.0)
+    back = CORRIDOR_BACK_M * (1.0 - smooth_step(tau)[0])
+    pos = p - back[:, None] * D
+    axes = D if len(joints) >= 5 else None
+    # the corridor is tracked backwards from the clear reaching configuration at t_f, so the
+    # two phases meet on its branch of the inverse kinematics
+    back_axes = None if axes is None else axes[k_c:][::-1]
+    q = np.empty((len(t), 7))
+    q[k_c:] = track_path(model, prob.q_reach, q0, pos[k_c:][::-1], back_axes, joints)[::-1]
+    step, _ = smooth_step(np.clip(t[: k_c + 1] / t[k_c], 0.0, 1.0))
+    q[: k_c + 1] = q0 + np.outer(step, q[k_c] - q0)
+    return q, np.asarray(np.gradient(q, t, axis=0))
+
+
+def _frozen(prob: Problem) -> tuple[int, ...]:
+    return () if prob.pivots is None else tuple(j for j in range(7) if j not in prob.pivots)
