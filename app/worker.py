@@ -18,6 +18,10 @@ Message = dict[str, Any]
 
 #: Seconds a solve may ignore a cancel before the worker is killed and replaced.
 KILL_AFTER_S = 3.0
+#: SLSQP iterations of a live re-plan (gizmo dragged): warm-started from the plan on screen,
+#: a few iterations restore every constraint for a grasp point a few mm away; the path is
+#: polished by the full solve on release. A preview that is not feasible is not shown.
+LIVE_MAXITER = 10
 
 
 def answer(msg: Message, send: Callable[[Message], None], wanted: Callable[[], bool]) -> None:
@@ -40,7 +44,7 @@ def answer(msg: Message, send: Callable[[Message], None], wanted: Callable[[], b
     model = worker_model(msg.get("urdf"), msg.get("urdf_name") or "chaser.urdf")
     kind, rid = msg.get("type"), msg.get("id")
 
-    def solve_one(sc: dict, warm: list | None, want_figures: bool) -> Message:
+    def solve_one(sc: dict, warm: list | None, want_figures: bool, live: bool = False) -> Message:
         t0 = time.perf_counter()
 
         def progress(p) -> bool:
@@ -58,7 +62,13 @@ def answer(msg: Message, send: Callable[[Message], None], wanted: Callable[[], b
 
         scenario = Scenario.from_dict(sc)
         x0 = None if warm is None else np.asarray(warm, dtype=float)
-        res = plan(model, scenario, warm_start=x0, progress=progress)
+        if live:  # a preview while the gizmo moves: a few warm iterations, no second tries
+            res = plan(
+                model, scenario, warm_start=x0, progress=progress, maxiter=LIVE_MAXITER,
+                fallback=False,
+            )  # fmt: skip
+        else:
+            res = plan(model, scenario, warm_start=x0, progress=progress)
         out: Message = {
             "type": "done",
             "id": rid,
@@ -98,7 +108,8 @@ def answer(msg: Message, send: Callable[[Message], None], wanted: Callable[[], b
 
     try:
         if kind == "solve":  # a live re-plan (gizmo dragged) skips the charts
-            send(solve_one(msg["scenario"], msg.get("warm"), not msg.get("live")))
+            live = bool(msg.get("live"))
+            send(solve_one(msg["scenario"], msg.get("warm"), not live, live))
         elif kind == "sweep":  # a line of a dashboard sweep (dmc.sweep.rows)
             job = msg["scenario"]
             records = solve_batch(

@@ -332,7 +332,13 @@ def check_feasible(problem: Problem, traj: Trajectory, m: Metrics, report: Solve
         )
 
 
-def plan(model, scenario: Scenario, warm_start: NDArray | None = None, **kw) -> PlanResult:
+def plan(
+    model,
+    scenario: Scenario,
+    warm_start: NDArray | None = None,
+    fallback: bool = True,
+    **kw,
+) -> PlanResult:
     """Build and solve in one call (``build_problem`` then :func:`solve`).
 
     An infeasibility found by solving is not the last word until the other starts an expert
@@ -341,12 +347,15 @@ def plan(model, scenario: Scenario, warm_start: NDArray | None = None, **kw) -> 
     the flyable C1 plan, which detours around the chaser's body and joint limits; C4 follows
     it exactly with its null-space term). The error raised is the first start's, saying what
     else was tried. Requests refused before solving (out of reach, inside the body, a case
-    that cannot match the orientation) are refused at once."""
+    that cannot match the orientation) are refused at once. ``fallback=False`` (a live
+    preview) solves once, from the warm start if there is one, with no second tries."""
     from dmc.planner.problem import build_problem
 
     t0 = time.perf_counter()
     prob = build_problem(model, scenario, warm_start)
     warm = warm_start is not None and len(prob.x0) == len(warm_start)
+    if not fallback:
+        return solve(prob, warm_started=warm, t_start=t0, **kw)
     first: InfeasiblePlanError | None = None
     tried = []
     if warm:
