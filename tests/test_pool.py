@@ -111,9 +111,12 @@ def test_a_hung_solve_is_killed_and_replaced(pool):
         time.sleep(0.05)
     t0 = time.monotonic()
     rid = t.ch.submit("solve", _scenario(5))
-    msg = t.wait({"restarted"}, timeout=30)
-    assert "did not stop" in msg["reason"]
-    assert time.monotonic() - t0 >= KILL_AFTER_S - 0.5
-    assert t.wait({"done"})["id"] == rid
+    got = {}
+    while len(got) < 2:  # in either order: the other process may solve it before the kill
+        msg = t.wait({"restarted", "done"}, timeout=60)
+        got[msg["type"]] = (msg, time.monotonic())
+    assert "did not stop" in got["restarted"][0]["reason"]
+    assert got["restarted"][1] - t0 >= KILL_AFTER_S - 0.5
+    assert got["done"][0]["id"] == rid
     assert len(pool.pids) == 2
     t.ch.close()
