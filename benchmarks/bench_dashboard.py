@@ -131,19 +131,8 @@ def _drag(label: str, seconds: float, rate_hz: float, browser: bool) -> None:
             elapsed = time.perf_counter() - t0
             end = SimpleNamespace(target=SimpleNamespace(position=pos), phase="end")
             session._on_gizmo(end)
-            ok = session.wait_for_plan(session.plans_shown + 1, timeout=60)
-            if not ok:
-                print(
-                    "events",
-                    [
-                        (
-                            round(e[0] - t0, 2),
-                            e[1],
-                            e[2].get("id") if isinstance(e[2], dict) else None,
-                        )
-                        for e in session.events[-40:]
-                    ],
-                )
+            if not session.wait_for_plan(session.plans_shown + 1, timeout=60):
+                print(f"{label}, {case}: no plan arrived after the release", flush=True)
             print(
                 f"{label}, {case}: {shown} plans shown during a {elapsed:.1f} s drag = "
                 f"{shown / elapsed:.2f} plans/s ({k} drag events)",
