@@ -208,7 +208,28 @@ class Problem:
 
     @property
     def nx(self) -> int:
+        """Length of the full x (every control point of every profile)."""
         return sum(w for _, w in self.profiles) * (self.basis.n_knots - 1)
+
+    @property
+    def free(self) -> Array | None:
+        """Indices of the full x that the optimizer varies (None: all). A C1 problem with
+        frozen joints leaves their control points out (at 0), so SLSQP works on the moving
+        joints' only."""
+        if not self.frozen:
+            return None
+        M1 = self.basis.n_knots - 1
+        return np.array([m * 7 + j for m in range(M1) for j in range(7) if j not in self.frozen])
+
+    def full(self, x: Array) -> Array:
+        """The full x (nx,) of an optimizer's x (its free entries; the rest are 0)."""
+        x = np.asarray(x, dtype=float)
+        free = self.free
+        if free is None or len(x) == self.nx:
+            return x
+        out = np.zeros(self.nx)
+        out[free] = x
+        return out
 
     def control_points(self, X: Array) -> list[Array]:
         """Scaled x (B, nx) -> control points per block, each (B, M, width) [rad/s]."""
@@ -222,8 +243,8 @@ class Problem:
         return out
 
     def _blocks(self, x: Array) -> list[Array]:
-        """Control points of one x, each (M, width)."""
-        return [C[0] for C in self.control_points(np.asarray(x, dtype=float)[None, :])]
+        """Control points of one x (full, or the optimizer's free entries), each (M, width)."""
+        return [C[0] for C in self.control_points(self.full(x)[None, :])]
 
     def _wheel_case_rates(self, K, B_t: Array, blocks: list[Array]) -> tuple[Array, Array]:
         """(φ̇_r, φ̇_m) at the times of basis matrix B_t for C2-C4: the wheel-rate profile and
@@ -244,10 +265,11 @@ class Problem:
     # -- evaluation ----------------------------------------------------------------------
     def evaluate(self, x: Array, jacobian: bool = False) -> Evaluation:
         """Objective and constraints at x; with ``jacobian`` also their exact derivatives."""
-        x = np.asarray(x, dtype=float)
-        key = (x.tobytes(), jacobian)
+        x_var = np.asarray(x, dtype=float)
+        key = (x_var.tobytes(), jacobian)
         if key in self._memo:
             return self._memo[key]
+        x = self.full(x_var)
         dqdx = None
         if jacobian and self.case == "C1":
             ev = self._c1_with_jacobian(x)
@@ -272,6 +294,14 @@ class Problem:
                 d_ineq=None
                 if ev.d_ineq is None or c_jac is None
                 else np.vstack([ev.d_ineq, c_jac]),
+            )
+        free = self.free
+        if free is not None and len(x_var) == len(free) and ev.d_objective is not None:
+            assert ev.d_eq is not None and ev.d_ineq is not None
+            ev = ev._replace(
+                d_objective=ev.d_objective[free],
+                d_eq=ev.d_eq[:, free],
+                d_ineq=ev.d_ineq[:, free],
             )
         if len(self._memo) > 8:
             self._memo.clear()
@@ -334,8 +364,9 @@ class Problem:
         return bool(np.any(s.tau_max * s.t_f / m.wheel_spin_inertia > m.dq_max[m.wheels]))
 
     def bounds(self) -> list[tuple[float | None, float | None]]:
-        """Bounds on x: the speed limits of the rates that are spline profiles (C1's arm
-        rates, C2-C4's wheel rates) on their control points (convex hull property)."""
+        """Bounds on the optimizer's x: the speed limits of the rates that are spline profiles
+        (C1's arm rates, C2-C4's wheel rates) on their control points (convex hull
+        property)."""
         m = self.model
         limit = {"arm": m.dq_max[m.arm], "wheel": m.dq_max[m.wheels], "zeta": None}
         out: list[tuple[float | None, float | None]] = []
@@ -350,7 +381,8 @@ class Problem:
                     else:
                         b = float(lim[j]) * INNER / SCALE[kind]
                         out.append((-b, b))
-        return out
+        free = self.free
+        return out if free is None else [out[k] for k in free]
 
     def _outputs(self, X: Array) -> tuple[Array, Array, Array, Array]:
         s, model = self.scenario, self.model
@@ -710,7 +742,7 @@ def build_problem(
     prob.frozen = tuple(frozen) if s.case == "C1" else ()
     warm = (
         warm_start is not None
-        and len(warm_start) == prob.nx
+        and len(warm_start) in (prob.nx, len(prob.free) if prob.free is not None else -1)
         and bool(np.all(np.isfinite(warm_start)))
     )
     if s.avoid_collisions:
@@ -732,6 +764,8 @@ def build_problem(
         elif prob.motion.spinning or (s.avoid_collisions and s.case in ("C3", "C4")):
             path = flyable_path(prob)
         prob.x0 = initial_guess(prob, path)
+    if prob.free is not None and len(prob.x0) == prob.nx:
+        prob.x0 = prob.x0[prob.free]  # the frozen joints' control points stay 0
     if s.avoid_collisions:
         prob.active_items = screen_items(prob, prob.x0)
     limits = prob.evaluate(prob.x0).limits
