@@ -300,7 +300,9 @@ class Session:
             and self.result is not None
             and self.result["scenario"]["case"] == s.case
             and self.result["scenario"]["n_knots"] == s.n_knots
-        ):
+            and self.result["scenario"]["target_spin"] == list(s.target_spin)
+            and self.result["scenario"]["match_orientation"] == s.match_orientation
+        ):  # a warm start is for a small change: not for another tumble or capture rule
             warm = self.result["x"]
         extra = dict(self.robot or {}, live=True) if live else self.robot
         with self._lock:

@@ -439,6 +439,7 @@ def test_tumbling_target_through_the_gui(browser, dash):
     page.get_by_text("target spinning 2 deg/s").first.wait_for(timeout=20_000)
     assert session.scene.grasp_path is not None
     session.ui.playing.value = False
+    time.sleep(0.5)  # the playback thread sees it and stops moving the scene
     poses = []
     for t in (0.0, 50.0):
         session.ui.time.value = t
@@ -481,6 +482,7 @@ def test_load_another_chaser_urdf(browser, dash, tmp_path):
     assert session.scene.model is session.model
     page.get_by_text("Chaser: short_arm.urdf").first.wait_for(timeout=20_000)
     session.ui.playing.value = False
+    time.sleep(0.5)  # the playback thread sees it and stops moving the scene
     session.ui.time.value = 0.0  # the scene shows the new robot's own start
     _wait(lambda: session.t == 0.0, what="the scrub to 0 s")
     time.sleep(0.5)
