@@ -47,11 +47,12 @@ def capture_block(result: PlanResult) -> dict[str, Any]:
     axis in its own frame, the fixture's approach direction at t_f (unit vectors, inertial
     frame), the spin, whether the orientation was matched, and how the capture went."""
     s, m = result.scenario, result.metrics
+    motion = target_motion(s)
     return {
         "ee_axis_in_ee_frame": EE_APPROACH_AXIS.tolist(),
-        "desired_axis_at_tf": target_motion(s).desired_axis.tolist(),
+        "desired_axis_at_tf": motion.desired_axis.tolist(),
         "target_spin_radps": [float(w) for w in s.target_spin],
-        "target_centre_m": target_motion(s).centre.tolist(),
+        "target_centre_m": motion.centre.tolist(),
         "match_orientation": s.match_orientation,
         "capture_rel_speed_mps": m.capture_rel_speed_mps,
         "capture_rel_angular_speed_radps": m.capture_rel_angular_speed_radps,
