@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 
 from conftest import ROBOTS, random_arm
+from dmc._derivative_kernels import kinematics_jac_batch, rates_jac_batch
+from dmc.dmc_maps import arm_rates_from_wheels
 from dmc.kinematics import (
     center_of_mass,
     com_jacobians,
@@ -18,6 +20,7 @@ from dmc.momentum import (
     base_velocity,
     dmc_end_effector_jacobian,
     dmc_kinematics,
+    kernel_constants,
     momentum_matrices,
     system_momentum,
 )
@@ -159,3 +162,56 @@ def test_complex_step_equals_finite_difference(model, rng):
         2 * EPS
     )
     np.testing.assert_allclose(cs, fd, rtol=1e-6, atol=1e-6)
+
+
+def test_analytic_angle_derivatives_vs_finite_differences(model, rng):
+    """The planner's analytic ∂H̃_bm/∂φ_m, ∂J*/∂φ_m, ∂(r_h - r_g)/∂φ_m (serial-chain geometry)
+    and ∂φ̇_m/∂φ_m, ∂φ̇_m/∂φ̇_r, ∂φ̇_m/∂ζ̇ of eq. (3) (pseudoinverse, with and without ζ̇, and the
+    basic solution) against central differences of the numpy reference maps."""
+    Q = random_arm(rng, model, 4)
+    consts = kernel_constants(model)
+    Ht, Js, dHt, dJs, rel, drel = kinematics_jac_batch(np.ascontiguousarray(Q), *consts[1:])
+    K = dmc_kinematics(model, Q)
+    np.testing.assert_allclose(Ht, K.Ht_bm, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(Js, K.J_star, atol=1e-12)
+    np.testing.assert_allclose(rel, K.p_ee_rel - K.r_g_rel, atol=1e-12)
+    U, Z = rng.normal(size=(4, 3)), rng.normal(size=(4, 7))
+    piv = (0, 2, 5)
+
+    def rates(q, u, z, inverse):
+        Kq = dmc_kinematics(model, q)
+        return arm_rates_from_wheels(Kq.Ht_bm, Kq.Ht_br, u, inverse, z, piv)
+
+    none, p3 = np.zeros((0, 7)), np.array(piv)
+    jac = {
+        "pinv": rates_jac_batch(Ht, dHt, consts[0], U, none, 0, p3),
+        "pinv_z": rates_jac_batch(Ht, dHt, consts[0], U, Z, 0, p3),
+        "basic": rates_jac_batch(Ht, dHt, consts[0], U, none, 1, p3),
+    }
+    cases = (("pinv", "pinv", None), ("pinv_z", "pinv", Z), ("basic", "basic", None))
+    for j in range(7):
+        e = np.zeros(7)
+        e[j] = EPS
+        hi, lo = dmc_kinematics(model, Q + e), dmc_kinematics(model, Q - e)
+        fd = lambda a, b: (a - b) / (2 * EPS)  # noqa: E731
+        np.testing.assert_allclose(dHt[..., j], fd(hi.Ht_bm, lo.Ht_bm), rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(dJs[..., j], fd(hi.J_star, lo.J_star), atol=1e-8)
+        d_rel = fd(hi.p_ee_rel - hi.r_g_rel, lo.p_ee_rel - lo.r_g_rel)
+        np.testing.assert_allclose(drel[..., j], d_rel, atol=1e-8)
+        for key, inv, z in cases:
+            dq, Fq, _, _ = jac[key]
+            np.testing.assert_allclose(dq, rates(Q, U, z, inv), rtol=1e-10, atol=1e-12)
+            ref = fd(rates(Q + e, U, z, inv), rates(Q - e, U, z, inv))
+            # central differences through a 3 x 3 inverse: to ~1e-6 of the rates themselves
+            tol = 1e-5 * max(np.abs(ref).max(), np.abs(dq).max())
+            np.testing.assert_allclose(Fq[..., j], ref, rtol=1e-5, atol=tol, err_msg=key)
+    for key, inv, z in cases:
+        _, _, Au, Nz = jac[key]
+        for j in range(3):  # linear in the wheel rates
+            e = np.eye(3)[j]
+            ref = rates(Q, U + e, z, inv) - rates(Q, U, z, inv)
+            np.testing.assert_allclose(Au[..., j], ref, rtol=1e-9, atol=1e-10)
+        if z is not None:
+            for k in range(7):
+                ref = rates(Q, U, Z + np.eye(7)[k], inv) - rates(Q, U, Z, inv)
+                np.testing.assert_allclose(Nz[..., k], ref, rtol=1e-9, atol=1e-10)

@@ -216,14 +216,14 @@ def test_bad_inputs_name_the_field(model, changes, field, text):
 
 
 def test_a_detour_finds_the_plan_the_straight_route_misses(model):
-    """C2 to (1.754, -2.027, 1.474) m: from the straight joint path SLSQP ends over the torque
-    limit; before calling the request infeasible, ``plan`` tries the joint path of the flyable
-    C1 plan, which detours, and finds a plan that keeps every limit."""
+    """C2 to (1.879, -1.769, 1.525) m: from the straight joint path SLSQP ends with a link in
+    the chaser's body; before calling the request infeasible, ``plan`` tries the joint path of
+    the flyable C1 plan, which detours, and finds a plan that keeps every limit."""
     from dmc import InfeasiblePlanError
     from dmc.planner.problem import build_problem
     from dmc.planner.solve import solve
 
-    s = PAPER_SCENARIO.with_(case="C2", target=(1.754, -2.027, 1.474))
+    s = PAPER_SCENARIO.with_(case="C2", target=(1.879, -1.769, 1.525))
     with pytest.raises(InfeasiblePlanError):
         solve(build_problem(model, s, start="straight"))
     res = plan(model, s)

@@ -70,20 +70,17 @@ def arm_frames(q, Rpj, ppj, axis, R, p):
 
 
 @njit(cache=True, nogil=True)
-def arm_state(
-    q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w, Ht_bm, J_star, p_ee, r_g
-):
-    """One configuration q (7,) -> H̃_bm (3,7), J* (3,7), r_h rel. (3,), r_g rel. (3,)."""
+def arm_parts(q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, R, p, k_ax, c, Mj, Fj, Jj, p_ee):
+    """The pieces H̃_bm and J* are assembled from, for one configuration q (7,): link frames
+    R (7,3,3), p (7,3), joint axes k_ax (7,3), link centres of mass c (7,3), end effector p_ee
+    (3,), and over each subtree S_j = {j..6} its mass Mj (7,), first moment Fj (7,3) and
+    inertia about the base origin Jj (7,3,3)."""
     dt = q.dtype
-    R = np.zeros((7, 3, 3), dt)
-    p = np.zeros((7, 3), dt)
-    k_ax = np.zeros((7, 3), dt)
-    c = np.zeros((7, 3), dt)
-    Rprev = np.zeros((3, 3), dt)  # only its dtype is used below
+    zero = 0.0 * q[0]
     arm_frames(q, Rpj, ppj, axis, R, p)
     for k in range(7):  # the joint axis is fixed in the child frame: k = R_k a_k
         for i in range(3):
-            acc = 0.0 * Rprev[0, 0]
+            acc = zero
             acc_c = p[k, i]
             for j in range(3):
                 acc += R[k, i, j] * axis[k, j]
@@ -95,13 +92,9 @@ def arm_state(
         for j in range(3):
             acc += R[6, i, j] * p_ee_off[j]
         p_ee[i] = acc
-    # suffix sums over the subtree S_j = {j..6}: mass, first moment, inertia about the origin
     F = np.zeros(3, dt)
     J = np.zeros((3, 3), dt)
     M = 0.0
-    Mj = np.zeros(7)
-    Fj = np.zeros((7, 3), dt)
-    Jj = np.zeros((7, 3, 3), dt)
     RI = np.zeros((3, 3), dt)
     for k in range(6, -1, -1):
         m = mass[k]
@@ -110,14 +103,14 @@ def arm_state(
             F[i] += m * c[k, i]
         for i in range(3):
             for j in range(3):
-                acc = 0.0 * Rprev[0, 0]
+                acc = zero
                 for l in range(3):
                     acc += R[k, i, l] * inertia[k, l, j]
                 RI[i, j] = acc
         cc = c[k, 0] * c[k, 0] + c[k, 1] * c[k, 1] + c[k, 2] * c[k, 2]
         for i in range(3):
             for j in range(3):
-                acc = 0.0 * Rprev[0, 0]
+                acc = zero
                 for l in range(3):
                     acc += RI[i, l] * R[k, j, l]
                 J[i, j] += acc - m * c[k, i] * c[k, j]
@@ -125,6 +118,13 @@ def arm_state(
         Mj[k] = M
         Fj[k] = F
         Jj[k] = J
+
+
+@njit(cache=True, nogil=True)
+def arm_assemble(p, k_ax, Mj, Fj, Jj, p_ee, first_rest, w, Ht_bm, J_star, r_g):
+    """H̃_bm (3,7), J* (3,7) and r_g (3,) from the pieces of :func:`arm_parts`."""
+    dt = p.dtype
+    zero = 0.0 * p[0, 0]
     for i in range(3):
         r_g[i] = (first_rest[i] + Fj[0, i]) / w
     cS = np.zeros(3, dt)
@@ -139,7 +139,7 @@ def arm_state(
         # I_S k = J_S k - M (|c|^2 k - c (c.k))
         ck = cS[0] * k_ax[k, 0] + cS[1] * k_ax[k, 1] + cS[2] * k_ax[k, 2]
         for i in range(3):
-            acc = 0.0 * Rprev[0, 0]
+            acc = zero
             for j in range(3):
                 acc += Jj[k, i, j] * k_ax[k, j]
             Ht_bm[i, k] = acc - Mk * (ccS * k_ax[k, i] - cS[i] * ck)
@@ -157,6 +157,23 @@ def arm_state(
         _cross(k_ax[k], d, tmp)
         for i in range(3):
             J_star[i, k] = tmp[i]
+
+
+@njit(cache=True, nogil=True)
+def arm_state(
+    q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w, Ht_bm, J_star, p_ee, r_g
+):
+    """One configuration q (7,) -> H̃_bm (3,7), J* (3,7), r_h rel. (3,), r_g rel. (3,)."""
+    dt = q.dtype
+    R = np.zeros((7, 3, 3), dt)
+    p = np.zeros((7, 3), dt)
+    k_ax = np.zeros((7, 3), dt)
+    c = np.zeros((7, 3), dt)
+    Mj = np.zeros(7)
+    Fj = np.zeros((7, 3), dt)
+    Jj = np.zeros((7, 3, 3), dt)
+    arm_parts(q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, R, p, k_ax, c, Mj, Fj, Jj, p_ee)
+    arm_assemble(p, k_ax, Mj, Fj, Jj, p_ee, first_rest, w, Ht_bm, J_star, r_g)
 
 
 @njit(cache=True, nogil=True)
@@ -304,156 +321,3 @@ def rollout_wheels(
                 y[j] += h[n] / 6.0 * (kk[0, j] + 2.0 * kk[1, j] + 2.0 * kk[2, j] + kk[3, j])
                 Q[b, n + 1, j] = y[j]
     return Q
-
-
-@njit(cache=True, nogil=True)
-def rollout_wheels_sens(
-    q0,
-    U,
-    Z,
-    Bst,
-    su,
-    sz,
-    h,
-    mode,
-    piv,
-    hcs,
-    Ht_br,
-    Rpj,
-    ppj,
-    axis,
-    mass,
-    com,
-    inertia,
-    p_ee_off,
-    first_rest,
-    w,
-):
-    """RK4 of eq. (3) as :func:`rollout_wheels` for one real copy, with the forward
-    sensitivities S = dφ_m/dx of the angles to the profiles' scaled control points x.
-
-    The right-hand side f(φ_m, t) = A(φ_m) φ̇_r(t) + N(φ_m) ζ̇(t) is linear in the rates, which
-    are linear in x (φ̇_r(t) = su B(t) C_r, ζ̇ likewise), so at every RK4 stage
-    df/dx = (∂f/∂φ_m) S + [A ⊗ su B(t), N ⊗ sz B(t)]; ∂f/∂φ_m (7 x 7) comes from complex steps
-    of size ``hcs`` in the seven angles. This costs 7 complex configurations per stage instead
-    of one per entry of x.
-
-    U: (4N, 3) wheel rates at the stage times; Z: (4N, 7) null-space rates or (0, 7);
-    Bst: (4N, M1) basis values at the stage times for the M1 free control points;
-    x = [C_r (M1, 3) row-major, C_z (M1, 7) row-major if Z is not empty].
-    Returns Q (N+1, 7), S (N+1, 7, nx).
-    """
-    N = h.shape[0]
-    M1 = Bst.shape[1]
-    has_z = Z.shape[0] > 0
-    nx = M1 * 3 + (M1 * 7 if has_z else 0)
-    Q = np.zeros((N + 1, 7))
-    S = np.zeros((N + 1, 7, nx))
-    Ht = np.zeros((3, 7))
-    Js = np.zeros((3, 7))
-    pe = np.zeros(3)
-    rg = np.zeros(3)
-    Htc = np.zeros((3, 7), np.complex128)
-    Jsc = np.zeros((3, 7), np.complex128)
-    pec = np.zeros(3, np.complex128)
-    rgc = np.zeros(3, np.complex128)
-    yc = np.zeros(7, np.complex128)
-    outc = np.zeros(7, np.complex128)
-    Ht_brc = Ht_br.astype(np.complex128)
-    y = q0.copy()
-    Sy = np.zeros((7, nx))
-    ys = np.zeros(7)
-    Ss = np.zeros((7, nx))
-    kk = np.zeros((4, 7))
-    dk = np.zeros((4, 7, nx))
-    Fq = np.zeros((7, 7))
-    A = np.zeros((7, 3))
-    Nm = np.zeros((7, 7))
-    col = np.zeros(7)
-    e3 = np.zeros(3)
-    e7 = np.zeros(7)
-    zero3 = np.zeros(3)
-    empty = np.zeros(0)
-    emptyc = np.zeros(0, np.complex128)
-    for j in range(7):
-        Q[0, j] = q0[j]
-    for n in range(N):
-        for s in range(4):
-            if s == 0:
-                ys[:] = y
-                Ss[:, :] = Sy
-            else:
-                fac = h[n] * (0.5 if s < 3 else 1.0)
-                for j in range(7):
-                    ys[j] = y[j] + fac * kk[s - 1, j]
-                    for c in range(nx):
-                        Ss[j, c] = Sy[j, c] + fac * dk[s - 1, j, c]
-            idx = 4 * n + s
-            arm_state(
-                ys, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w, Ht, Js, pe, rg
-            )
-            zz = Z[idx] if has_z else empty
-            arm_rates(Ht, Ht_br, U[idx], zz, mode, piv, kk[s])
-            zc = Z[idx].astype(np.complex128) if has_z else emptyc
-            uc = U[idx].astype(np.complex128)
-            for j in range(7):
-                for i in range(7):
-                    yc[i] = ys[i]
-                yc[j] += 1j * hcs
-                arm_state(
-                    yc,
-                    Rpj,
-                    ppj,
-                    axis,
-                    mass,
-                    com,
-                    inertia,
-                    p_ee_off,
-                    first_rest,
-                    w,
-                    Htc,
-                    Jsc,
-                    pec,
-                    rgc,
-                )
-                arm_rates(Htc, Ht_brc, uc, zc, mode, piv, outc)
-                for i in range(7):
-                    Fq[i, j] = outc[i].imag / hcs
-            for j in range(3):
-                for i in range(3):
-                    e3[i] = 1.0 if i == j else 0.0
-                arm_rates(Ht, Ht_br, e3, empty, mode, piv, col)
-                for i in range(7):
-                    A[i, j] = col[i] * su
-            if has_z:
-                for k in range(7):
-                    for i in range(7):
-                        e7[i] = 1.0 if i == k else 0.0
-                    arm_rates(Ht, Ht_br, zero3, e7, mode, piv, col)
-                    for i in range(7):
-                        Nm[i, k] = col[i] * sz
-            for r in range(7):
-                for c in range(nx):
-                    acc = 0.0
-                    for j in range(7):
-                        acc += Fq[r, j] * Ss[j, c]
-                    dk[s, r, c] = acc
-                for m in range(M1):
-                    b = Bst[idx, m]
-                    if b == 0.0:
-                        continue
-                    for j in range(3):
-                        dk[s, r, m * 3 + j] += A[r, j] * b
-                    if has_z:
-                        off = M1 * 3 + m * 7
-                        for k in range(7):
-                            dk[s, r, off + k] += Nm[r, k] * b
-        for j in range(7):
-            y[j] += h[n] / 6.0 * (kk[0, j] + 2.0 * kk[1, j] + 2.0 * kk[2, j] + kk[3, j])
-            Q[n + 1, j] = y[j]
-            for c in range(nx):
-                Sy[j, c] += (
-                    h[n] / 6.0 * (dk[0, j, c] + 2.0 * dk[1, j, c] + 2.0 * dk[2, j, c] + dk[3, j, c])
-                )
-                S[n + 1, j, c] = Sy[j, c]
-    return Q, S

@@ -24,6 +24,7 @@ REACH_TOL = 1e-4  # [m] IK residual accepted as "reached"
 LIMIT_MARGIN = np.radians(1.0)  # [rad] IK stays this far inside the joint limits
 AXIS_WEIGHT = 0.3  # [m/rad] an axis error of 1 rad counts like 0.3 m of position error
 AXIS_TOL = np.radians(0.05)  # [rad] IK residual of the approach axis accepted as aligned
+SPARE_ITERATIONS = 15  # SLSQP iterations a clear reach with room to spare may take
 
 
 def approach_axis(model: ChaserModel, q_arm: NDArray) -> tuple[NDArray, NDArray]:
@@ -278,7 +279,8 @@ def clear_reach_configuration(
             method="SLSQP",
             bounds=list(zip(lo, hi, strict=True)),
             constraints=cons,
-            options={"maxiter": 60, "ftol": 1e-12},
+            # the room to spare is often not there: a short try, then the margin itself
+            options={"maxiter": 60 if margin == margins[-1] else SPARE_ITERATIONS, "ftol": 1e-12},
         )
         z = np.clip(sol.x, lo, hi)
         r = pos_res(z)

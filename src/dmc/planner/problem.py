@@ -19,8 +19,10 @@ path length (9), Υ = ∫ |v_h| dt, with |v| smoothed as sqrt(|v|² + ε²) (ε 
 is differentiable where the arm is at rest.
 
 Gradients are exact to machine precision: every output is an analytic function of the decision
-variables, evaluated once with complex arguments x + i h e_k (complex step, h = 1e-30) for all k
-at once; the compiled kernels accept complex numbers.
+variables. Derivatives in the arm angles of the DMC kinematics and of eq. (3) are analytic
+(``dmc._derivative_kernels``: the geometry of the serial chain, then the chain rule); the few
+remaining outputs (clearances, orientation at capture) use complex steps x + i h e_k
+(h = 1e-30), which the compiled kernels accept.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from dmc import _kernels
+from dmc import _derivative_kernels, _kernels
 from dmc.capture import (
     TargetMotion,
     ee_axis_and_rate,
@@ -46,7 +48,6 @@ from dmc.collision import (
 )
 from dmc.dmc_maps import (
     arm_rates_from_wheels,
-    null_space_projector,
     qr_pivots,
     wheel_rates_from_arm,
 )
@@ -445,15 +446,16 @@ class Problem:
         B_t, A_t = self._basis_at(self.t)
         dq = B_t @ C
         q = np.asarray(s.q0_arm) + A_t @ C
-        Q = q[None] + 1j * H_CS * np.eye(7)[:, None, :]  # (7, N, 7)
-        K = dmc_kinematics(model, Q)
-        u_c = wheel_rates_from_arm(K.Ht_bm, K.Ht_br, dq)  # (7, N, 3)
-        v_c = np.einsum("knij,nj->kni", K.J_star, dq)
-        u, v = u_c[0].real, v_c[0].real
-        Du_q = np.moveaxis(u_c.imag / H_CS, 0, -1)  # (N, 3, 7)
-        Dv_q = np.moveaxis(v_c.imag / H_CS, 0, -1)
-        Ht_bm, J_star = K.Ht_bm[0].real, K.J_star[0].real
-        Du_dq = -np.einsum("ij,njk->nik", np.linalg.inv(K.Ht_br[0, 0].real), Ht_bm)
+        consts = kernel_constants(model)
+        Ht_bm, J_star, dHt, dJs, rel, drel = _derivative_kernels.kinematics_jac_batch(
+            np.ascontiguousarray(q), *consts[1:]
+        )
+        Hbr_inv = np.linalg.inv(consts[0])
+        u = -np.einsum("ij,njk,nk->ni", Hbr_inv, Ht_bm, dq)  # eq. (4)
+        v = np.einsum("nij,nj->ni", J_star, dq)
+        Du_q = -np.einsum("ij,njkl,nk->nil", Hbr_inv, dHt, dq)  # (N, 3, 7)
+        Dv_q = np.einsum("nijl,nj->nil", dJs, dq)
+        Du_dq = -np.einsum("ij,njk->nik", Hbr_inv, Ht_bm)
         Dv_dq = J_star
         scale = SCALE["arm"]
         A1, B1 = A_t[:, 1:], B_t[:, 1:]
@@ -468,9 +470,8 @@ class Problem:
         w[0] = w[-1] = s.dt / 2
         obj = float(np.sum(w * speed))
         d_obj = np.einsum("n,ni,nik->k", w / speed, v, Jv)
-        pf_c = K.ee_position(self.r_g0)[:, -1]  # (7, 3)
-        p_f = pf_c[0].real
-        Dp = (pf_c.imag / H_CS).T  # (3, 7)
+        p_f = rel[-1] + self.r_g0  # eq. (5): the centre of mass stays at r_g0
+        Dp = drel[-1]  # (3, 7)
         Jp = np.einsum("aj,m->amj", Dp, A1[-1]).reshape(3, -1) * scale
         eq = np.concatenate([p_f - np.asarray(s.target), (v[-1] - self.v_capture) * VEL_SCALE])
         d_eq = np.vstack([Jp, Jv[-1] * VEL_SCALE])
@@ -511,21 +512,26 @@ class Problem:
         B_t = self._basis_at(t)[0]
         u = B_t @ blocks[0]
         z = B_t @ blocks[1] if self.case == "C4" else None
-        Qc = q[None] + 1j * H_CS * np.eye(7)[:, None, :]  # (7, N, 7)
-        K = dmc_kinematics(model, Qc)
-        dq_c = arm_rates_from_wheels(K.Ht_bm, K.Ht_br, u, self.inverse, z, self.pivots)
-        v_c = np.einsum("knij,knj->kni", K.J_star, dq_c)
-        dq, v = dq_c[0].real, v_c[0].real
-        Ddq_q = np.moveaxis(dq_c.imag / H_CS, 0, -1)  # (N, 7, 7)
-        Dv_q = np.moveaxis(v_c.imag / H_CS, 0, -1)  # (N, 3, 7)
-        Ht_bm, J_star = K.Ht_bm[0].real, K.J_star[0].real
-        Ht_br = np.broadcast_to(K.Ht_br[0, 0].real, (len(t), 1, 3, 3))
+        consts = kernel_constants(model)
+        Ht_bm, J_star, dHt, dJs, rel, drel = _derivative_kernels.kinematics_jac_batch(
+            np.ascontiguousarray(q), *consts[1:]
+        )
+        mode, piv = self._kernel_mode()
+        dq, Ddq_q, A, Pn = _derivative_kernels.rates_jac_batch(
+            Ht_bm,
+            dHt,
+            consts[0],
+            np.ascontiguousarray(u),
+            np.ascontiguousarray(z) if z is not None else np.zeros((0, 7)),
+            mode,
+            piv,
+        )
+        v = np.einsum("nij,nj->ni", J_star, dq)
+        Dv_q = np.einsum("nijl,nj->nil", dJs, dq) + np.einsum("nij,njl->nil", J_star, Ddq_q)
         n, M1 = len(t), self.basis.n_knots - 1
         B1 = B_t[:, 1:]
-        A = arm_rates_from_wheels(Ht_bm[:, None], Ht_br, np.eye(3), self.inverse, None, self.pivots)
-        direct = [np.einsum("nji,nm->nimj", A, B1).reshape(n, 7, -1) * SCALE["wheel"]]
+        direct = [np.einsum("nij,nm->nimj", A, B1).reshape(n, 7, -1) * SCALE["wheel"]]
         if self.case == "C4":
-            Pn = null_space_projector(Ht_bm)
             direct.append(np.einsum("nik,nm->nimk", Pn, B1).reshape(n, 7, -1) * SCALE["zeta"])
         Ddq_x = np.concatenate(direct, axis=-1)  # (N, 7, nx) at fixed angles
         Ddq = np.einsum("nij,njx->nix", Ddq_q, S) + Ddq_x
@@ -534,11 +540,9 @@ class Problem:
         wts = np.concatenate([[0.0], np.diff(t)]) / 2 + np.concatenate([np.diff(t), [0.0]]) / 2
         obj = float(np.sum(wts * speed))
         d_obj = np.einsum("n,ni,nix->x", wts / speed, v, Dv)
-        pf_c = K.ee_position(self.r_g0)[:, -1]  # (7, 3)
-        eq = np.concatenate(
-            [pf_c[0].real - np.asarray(s.target), (v[-1] - self.v_capture) * VEL_SCALE]
-        )
-        d_eq = np.vstack([(pf_c.imag / H_CS).T @ S[-1], Dv[-1] * VEL_SCALE])
+        p_f = rel[-1] + self.r_g0  # eq. (5): the centre of mass stays at r_g0
+        eq = np.concatenate([p_f - np.asarray(s.target), (v[-1] - self.v_capture) * VEL_SCALE])
+        d_eq = np.vstack([drel[-1] @ S[-1], Dv[-1] * VEL_SCALE])
         if s.match_orientation:
             rows, jac = self.capture_rows(q[-1], dq[-1], S[-1], Ddq[-1])
             assert jac is not None
@@ -573,9 +577,8 @@ class Problem:
         Bst = self._basis_at(stage_t)[0]
         U = np.ascontiguousarray(Bst @ blocks[0])
         Z = np.ascontiguousarray(Bst @ blocks[1]) if self.case == "C4" else np.zeros((0, 7))
-        mode = 1 if self.case == "C3" else 0
-        piv = np.asarray(self.pivots if self.pivots is not None else (0, 1, 2), dtype=np.int64)
-        return _kernels.rollout_wheels_sens(
+        mode, piv = self._kernel_mode()
+        return _derivative_kernels.rollout_wheels_sens(
             np.asarray(self.scenario.q0_arm, dtype=float),
             U,
             Z,
@@ -585,9 +588,14 @@ class Problem:
             np.diff(t),
             mode,
             piv,
-            H_CS,
             *kernel_constants(self.model),
         )
+
+    def _kernel_mode(self) -> tuple[int, Array]:
+        """(mode, pivots) of eq. (3) in the compiled kernels: 0 pseudoinverse, 1 basic."""
+        mode = 1 if self.case == "C3" else 0
+        piv = np.asarray(self.pivots if self.pivots is not None else (0, 1, 2), dtype=np.int64)
+        return mode, piv
 
     def _rollout(self, blocks: list[Array], t: Array) -> Array:
         """Arm angles (B, len(t), 7) from eq. (3) by RK4 on grid t, for B copies of the profiles."""
@@ -598,8 +606,7 @@ class Problem:
             Z = np.ascontiguousarray(np.einsum("nm,bmj->bnj", Bst, blocks[1]))
         else:
             Z = np.zeros((U.shape[0], 0, 0), dtype=U.dtype)
-        mode = 1 if self.case == "C3" else 0
-        piv = np.asarray(self.pivots if self.pivots is not None else (0, 1, 2), dtype=np.int64)
+        mode, piv = self._kernel_mode()
         q0 = np.asarray(self.scenario.q0_arm, dtype=U.dtype)
         return _kernels.rollout_wheels(
             q0, U, Z, np.diff(t), mode, piv, *kernel_constants(self.model)

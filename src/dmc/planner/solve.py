@@ -17,13 +17,15 @@ up to ``MAX_ROUNDS`` times.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import NamedTuple, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize
+from threadpoolctl import ThreadpoolController
 
 from dmc.capture import ANG_RATE_TOL, AXIS_TOL_DEG
 from dmc.collision import Clearance, least_clearance
@@ -48,6 +50,25 @@ CLEARANCE_TOL = 5e-4  # [m] the dense check may find the clearance short by this
 DENSE = 10  # the dense check's samples per optimizer interval
 WARM_MAXITER = 60  # SLSQP iterations a warm start gets before the default guess is tried
 MAX_ROUNDS = 4  # SLSQP runs: the first, and re-runs after the dense check adds pairs or margin
+
+
+_F = TypeVar("_F", bound=Callable)
+_BLAS = ThreadpoolController()
+
+
+def one_blas_thread(fn: _F) -> _F:
+    """Run ``fn`` with BLAS/LAPACK on one thread. SLSQP's subproblems are small (tens of
+    variables, thousands of rows): OpenBLAS's threads cost more than they give, and next to
+    another busy process (the dashboard's server, a sweep's other workers) they spin against
+    it (measured on this 2-core machine: SLSQP's own time in a C4 solve 0.31 s on one thread,
+    5.95 s on two beside one busy process)."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with _BLAS.limit(limits=1, user_api="blas"):
+            return fn(*args, **kwargs)
+
+    return wrapper  # type: ignore[return-value]
 
 
 class Progress(NamedTuple):
@@ -117,6 +138,7 @@ def _violation(eq: NDArray, ineq: NDArray) -> float:
     return float(max(np.max(np.abs(eq)), -min(0.0, float(np.min(ineq)))))
 
 
+@one_blas_thread
 def solve(
     problem: Problem,
     progress: Callable[[Progress], bool | None] | None = None,
@@ -332,6 +354,7 @@ def check_feasible(problem: Problem, traj: Trajectory, m: Metrics, report: Solve
         )
 
 
+@one_blas_thread
 def plan(
     model,
     scenario: Scenario,

@@ -1,0 +1,444 @@
+"""Compiled exact derivatives of the DMC kinematics and of eq. (3) in the seven arm angles.
+
+Analytic, from the geometry of a serial chain (no complex steps): turning joint j at unit rate
+turns everything joint j carries about the axis k_j through p_j, so
+
+    ∂k_k/∂φ_j = k_j x k_k,   ∂p_k/∂φ_j = k_j x (p_k - p_j)        (j < k; zero for j >= k)
+    ∂r_h/∂φ_j = k_j x (r_h - p_j)
+
+and the part of subtree S_k that moves, S_s with s = max(j, k), has its centre of mass g_s
+move by k_j x (g_s - p_j) and its inertia about the base origin change by
+
+    [k_j]x I_Gs - I_Gs [k_j]x + M_s (2 (g_s . ġ) E - ġ g_sᵀ - g_s ġᵀ)
+
+(I_Gs about g_s). Differentiating H̃_bm[:, k] = I_Sk k_k + M_k (c_Sk - r_g) x (k_k x (c_Sk -
+p_k)) and J*[:, k] = k_k x (r_h - p_k - (F_k - M_k p_k) / w) with these gives ∂H̃_bm/∂φ_j and
+∂J*/∂φ_j; eq. (3) is then differentiated through its 3 x 3 inverse. The tests compare every
+output with complex steps of :func:`dmc._kernels.arm_state` and finite differences.
+
+Derivative arrays put the angle index last: dHt[i, k, j] = ∂H̃_bm[i, k]/∂φ_j.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from dmc._kernels import _cross, _inv3, arm_assemble, arm_parts
+
+
+@njit(cache=True, nogil=True)
+def arm_state_jac(
+    q,
+    Rpj,
+    ppj,
+    axis,
+    mass,
+    com,
+    inertia,
+    p_ee_off,
+    first_rest,
+    w,
+    Ht_bm,
+    J_star,
+    p_ee,
+    r_g,
+    dHt,
+    dJs,
+    dpe,
+    drg,
+):
+    """:func:`dmc._kernels.arm_state` of a real q (7,) plus its derivatives in the angles:
+    dHt (3,7,7), dJs (3,7,7), dpe (3,7) [m/rad] (r_h rel.), drg (3,7) [m/rad] (r_g rel.)."""
+    R = np.zeros((7, 3, 3))
+    p = np.zeros((7, 3))
+    k_ax = np.zeros((7, 3))
+    c = np.zeros((7, 3))
+    Mj = np.zeros(7)
+    Fj = np.zeros((7, 3))
+    Jj = np.zeros((7, 3, 3))
+    arm_parts(q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, R, p, k_ax, c, Mj, Fj, Jj, p_ee)
+    arm_assemble(p, k_ax, Mj, Fj, Jj, p_ee, first_rest, w, Ht_bm, J_star, r_g)
+    # subtree centres of mass g_s and inertias about them I_Gs
+    g = np.zeros((7, 3))
+    IG = np.zeros((7, 3, 3))
+    for s in range(7):
+        for i in range(3):
+            g[s, i] = Fj[s, i] / Mj[s]
+        gg = g[s, 0] * g[s, 0] + g[s, 1] * g[s, 1] + g[s, 2] * g[s, 2]
+        for i in range(3):
+            for l in range(3):
+                IG[s, i, l] = Jj[s, i, l] + Mj[s] * g[s, i] * g[s, l]
+            IG[s, i, i] -= Mj[s] * gg
+    v = np.zeros(3)
+    dg = np.zeros(3)
+    dc = np.zeros(3)
+    dk = np.zeros(3)
+    dp = np.zeros(3)
+    kxk = np.zeros(3)
+    a = np.zeros(3)
+    b = np.zeros(3)
+    lever = np.zeros(3)
+    dlever = np.zeros(3)
+    rel = np.zeros(3)
+    e = np.zeros(3)
+    de = np.zeros(3)
+    dpe_j = np.zeros(3)
+    drg_j = np.zeros(3)
+    for j in range(7):
+        kj = k_ax[j]
+        pj = p[j]
+        for i in range(3):
+            v[i] = p_ee[i] - pj[i]
+        _cross(kj, v, dpe_j)
+        for i in range(3):
+            v[i] = g[j, i] - pj[i]
+        _cross(kj, v, dg)
+        for i in range(3):
+            drg_j[i] = Mj[j] * dg[i] / w
+            dpe[i, j] = dpe_j[i]
+            drg[i, j] = drg_j[i]
+        for k in range(7):
+            s = j if j > k else k
+            kk = k_ax[k]
+            Mk = Mj[k]
+            for i in range(3):
+                v[i] = g[s, i] - pj[i]
+            _cross(kj, v, dg)  # ġ_s
+            if j < k:
+                _cross(kj, kk, dk)
+                for i in range(3):
+                    v[i] = p[k, i] - pj[i]
+                _cross(kj, v, dp)
+            else:
+                for i in range(3):
+                    dk[i] = 0.0
+                    dp[i] = 0.0
+            # centre of mass of S_k and its change: dF_k = M_s ġ_s
+            for i in range(3):
+                dc[i] = Mj[s] * dg[i] / Mk
+            # d(I_Sk) k_k (I_Sk about c_Sk): the moving part's change about the origin,
+            # less the change of M_k (|c|^2 E - c cᵀ) as c_Sk moves
+            for i in range(3):
+                acc = 0.0
+                for l in range(3):
+                    acc += IG[s, i, l] * kk[l]
+                a[i] = acc
+            _cross(kj, a, b)  # k_j x (I_Gs k_k)
+            _cross(kj, kk, kxk)
+            gs_dg = g[s, 0] * dg[0] + g[s, 1] * dg[1] + g[s, 2] * dg[2]
+            gs_k = g[s, 0] * kk[0] + g[s, 1] * kk[1] + g[s, 2] * kk[2]
+            dg_k = dg[0] * kk[0] + dg[1] * kk[1] + dg[2] * kk[2]
+            c_dc = g[k, 0] * dc[0] + g[k, 1] * dc[1] + g[k, 2] * dc[2]
+            c_k = g[k, 0] * kk[0] + g[k, 1] * kk[1] + g[k, 2] * kk[2]
+            dc_k = dc[0] * kk[0] + dc[1] * kk[1] + dc[2] * kk[2]
+            for i in range(3):
+                acc = b[i]
+                for l in range(3):
+                    acc -= IG[s, i, l] * kxk[l]
+                acc += Mj[s] * (2.0 * gs_dg * kk[i] - dg[i] * gs_k - g[s, i] * dg_k)
+                acc -= Mk * (2.0 * c_dc * kk[i] - dc[i] * c_k - g[k, i] * dc_k)
+                for l in range(3):  # + I_Sk dk
+                    acc += IG[k, i, l] * dk[l]
+                a[i] = acc
+            # M_k (c - r_g) x (k x (c - p_k)), differentiated
+            for i in range(3):
+                v[i] = g[k, i] - p[k, i]
+            _cross(kk, v, lever)
+            _cross(dk, v, dlever)
+            for i in range(3):
+                v[i] = dc[i] - dp[i]
+            _cross(kk, v, b)
+            for i in range(3):
+                dlever[i] += b[i]
+                v[i] = dc[i] - drg_j[i]
+                rel[i] = g[k, i] - r_g[i]
+            _cross(v, lever, b)
+            for i in range(3):
+                a[i] += Mk * b[i]
+            _cross(rel, dlever, b)
+            for i in range(3):
+                dHt[i, k, j] = a[i] + Mk * b[i]
+            # J*[:, k] = k_k x e, e = r_h - p_k - (F_k - M_k p_k) / w
+            for i in range(3):
+                e[i] = p_ee[i] - p[k, i] - (Fj[k, i] - Mk * p[k, i]) / w
+                de[i] = dpe_j[i] - dp[i] - (Mj[s] * dg[i] - Mk * dp[i]) / w
+            _cross(dk, e, a)
+            _cross(kk, de, b)
+            for i in range(3):
+                dJs[i, k, j] = a[i] + b[i]
+
+
+@njit(cache=True, nogil=True)
+def rates_jac(Ht, dHt, Ht_br, u, z, mode, piv, out, Fq, Au, Nz):
+    """Eq. (3) as :func:`dmc._kernels.arm_rates` (real) with its derivatives:
+    Fq (7,7) = ∂φ̇_m/∂φ_m at fixed rates, Au (7,3) = ∂φ̇_m/∂φ̇_r, Nz (7,7) = ∂φ̇_m/∂ζ̇
+    (P_RNS; zero for the basic solution, mode 1). z is (7,) or empty."""
+    has_z = z.shape[0] == 7
+    rhs = np.zeros(3)
+    for i in range(3):
+        acc = 0.0
+        for j in range(3):
+            acc -= Ht_br[i, j] * u[j]
+        rhs[i] = acc
+    inv = np.zeros((3, 3))
+    if mode == 1:
+        S = np.zeros((3, 3))
+        for i in range(3):
+            for j in range(3):
+                S[i, j] = Ht[i, piv[j]]
+        _inv3(S, inv)
+        x = np.zeros(3)
+        for j in range(3):
+            acc = 0.0
+            for i in range(3):
+                acc += inv[j, i] * rhs[i]
+            x[j] = acc
+        for r in range(7):
+            out[r] = 0.0
+            for j in range(7):
+                Fq[r, j] = 0.0
+                Nz[r, j] = 0.0
+            for j in range(3):
+                Au[r, j] = 0.0
+        for j in range(3):
+            out[piv[j]] = x[j]
+        dSx = np.zeros(3)
+        for jj in range(7):  # d(S^-1 rhs) = -S^-1 dS x
+            for i in range(3):
+                acc = 0.0
+                for m in range(3):
+                    acc += dHt[i, piv[m], jj] * x[m]
+                dSx[i] = acc
+            for m in range(3):
+                acc = 0.0
+                for i in range(3):
+                    acc -= inv[m, i] * dSx[i]
+                Fq[piv[m], jj] = acc
+        for m in range(3):
+            for j in range(3):
+                acc = 0.0
+                for i in range(3):
+                    acc -= inv[m, i] * Ht_br[i, j]
+                Au[piv[m], j] = acc
+        return
+    AAt = np.zeros((3, 3))
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for k in range(7):
+                acc += Ht[i, k] * Ht[j, k]
+            AAt[i, j] = acc
+    _inv3(AAt, inv)
+    if has_z:  # φ̇_m = z + Aᵀ λ, λ = (A Aᵀ)⁻¹ (rhs - A z)
+        for i in range(3):
+            acc = rhs[i]
+            for k in range(7):
+                acc -= Ht[i, k] * z[k]
+            rhs[i] = acc
+    lam = np.zeros(3)
+    for i in range(3):
+        acc = 0.0
+        for j in range(3):
+            acc += inv[i, j] * rhs[j]
+        lam[i] = acc
+    for k in range(7):
+        acc = z[k] if has_z else 0.0
+        for i in range(3):
+            acc += Ht[i, k] * lam[i]
+        out[k] = acc
+    # dλ = (A Aᵀ)⁻¹ (-dA φ̇_m - A dAᵀλ);  dφ̇_m = dAᵀ λ + Aᵀ dλ
+    r = np.zeros(3)
+    dAtl = np.zeros(7)
+    dlam = np.zeros(3)
+    for jj in range(7):
+        for k in range(7):
+            acc = 0.0
+            for i in range(3):
+                acc += dHt[i, k, jj] * lam[i]
+            dAtl[k] = acc
+        for i in range(3):
+            acc = 0.0
+            for k in range(7):  # dA z + dA Aᵀλ = dA φ̇_m
+                acc -= dHt[i, k, jj] * out[k] + Ht[i, k] * dAtl[k]
+            r[i] = acc
+        for i in range(3):
+            acc = 0.0
+            for m in range(3):
+                acc += inv[i, m] * r[m]
+            dlam[i] = acc
+        for k in range(7):
+            acc = dAtl[k]
+            for i in range(3):
+                acc += Ht[i, k] * dlam[i]
+            Fq[k, jj] = acc
+    # Au = -Aᵀ (A Aᵀ)⁻¹ H̃_br, Nz = E - Aᵀ (A Aᵀ)⁻¹ A
+    G = np.zeros((7, 3))  # Aᵀ (A Aᵀ)⁻¹
+    for k in range(7):
+        for m in range(3):
+            acc = 0.0
+            for i in range(3):
+                acc += Ht[i, k] * inv[i, m]
+            G[k, m] = acc
+    for k in range(7):
+        for j in range(3):
+            acc = 0.0
+            for m in range(3):
+                acc -= G[k, m] * Ht_br[m, j]
+            Au[k, j] = acc
+        for j in range(7):
+            acc = 1.0 if k == j else 0.0
+            for m in range(3):
+                acc -= G[k, m] * Ht[m, j]
+            Nz[k, j] = acc
+
+
+@njit(cache=True, nogil=True)
+def kinematics_jac_batch(Q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w):
+    """:func:`arm_state_jac` at each of the N configurations Q (N,7): H̃_bm (N,3,7), J*
+    (N,3,7), their angle derivatives dHt, dJs (N,3,7,7), r_h - r_g rel. (N,3) [m] (the end
+    effector from the centre of mass) and its derivative (N,3,7) [m/rad]."""
+    N = Q.shape[0]
+    Ht = np.zeros((N, 3, 7))
+    Js = np.zeros((N, 3, 7))
+    dHt = np.zeros((N, 3, 7, 7))
+    dJs = np.zeros((N, 3, 7, 7))
+    rel = np.zeros((N, 3))
+    drel = np.zeros((N, 3, 7))
+    pe = np.zeros(3)
+    rg = np.zeros(3)
+    dpe = np.zeros((3, 7))
+    drg = np.zeros((3, 7))
+    for n in range(N):
+        arm_state_jac(
+            Q[n], Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
+            Ht[n], Js[n], pe, rg, dHt[n], dJs[n], dpe, drg,
+        )  # fmt: skip
+        for i in range(3):
+            rel[n, i] = pe[i] - rg[i]
+            for j in range(7):
+                drel[n, i, j] = dpe[i, j] - drg[i, j]
+    return Ht, Js, dHt, dJs, rel, drel
+
+
+@njit(cache=True, nogil=True)
+def rates_jac_batch(Ht, dHt, Ht_br, U, Z, mode, piv):
+    """:func:`rates_jac` at each of N samples (H̃_bm (N,3,7), dHt (N,3,7,7), wheel rates U
+    (N,3), null-space rates Z (N,7) or (0,7)): φ̇_m (N,7), Fq (N,7,7), Au (N,7,3), Nz (N,7,7)."""
+    N = Ht.shape[0]
+    has_z = Z.shape[0] > 0
+    dq = np.zeros((N, 7))
+    Fq = np.zeros((N, 7, 7))
+    Au = np.zeros((N, 7, 3))
+    Nz = np.zeros((N, 7, 7))
+    empty = np.zeros(0)
+    for n in range(N):
+        zz = Z[n] if has_z else empty
+        rates_jac(Ht[n], dHt[n], Ht_br, U[n], zz, mode, piv, dq[n], Fq[n], Au[n], Nz[n])
+    return dq, Fq, Au, Nz
+
+
+@njit(cache=True, nogil=True)
+def rollout_wheels_sens(
+    q0,
+    U,
+    Z,
+    Bst,
+    su,
+    sz,
+    h,
+    mode,
+    piv,
+    Ht_br,
+    Rpj,
+    ppj,
+    axis,
+    mass,
+    com,
+    inertia,
+    p_ee_off,
+    first_rest,
+    w,
+):
+    """RK4 of eq. (3) as :func:`dmc._kernels.rollout_wheels` for one real copy, with the
+    forward sensitivities S = dφ_m/dx of the angles to the profiles' scaled control points x.
+
+    The right-hand side f(φ_m, t) = A(φ_m) φ̇_r(t) + N(φ_m) ζ̇(t) is linear in the rates, which
+    are linear in x (φ̇_r(t) = su B(t) C_r, ζ̇ likewise), so at every RK4 stage
+    df/dx = (∂f/∂φ_m) S + [A ⊗ su B(t), N ⊗ sz B(t)], with ∂f/∂φ_m (7 x 7) from
+    :func:`rates_jac`.
+
+    U: (4N, 3) wheel rates at the stage times; Z: (4N, 7) null-space rates or (0, 7);
+    Bst: (4N, M1) basis values at the stage times for the M1 free control points;
+    x = [C_r (M1, 3) row-major, C_z (M1, 7) row-major if Z is not empty].
+    Returns Q (N+1, 7), S (N+1, 7, nx).
+    """
+    N = h.shape[0]
+    M1 = Bst.shape[1]
+    has_z = Z.shape[0] > 0
+    nx = M1 * 3 + (M1 * 7 if has_z else 0)
+    Q = np.zeros((N + 1, 7))
+    S = np.zeros((N + 1, 7, nx))
+    Ht = np.zeros((3, 7))
+    Js = np.zeros((3, 7))
+    pe = np.zeros(3)
+    rg = np.zeros(3)
+    dHt = np.zeros((3, 7, 7))
+    dJs = np.zeros((3, 7, 7))
+    dpe = np.zeros((3, 7))
+    drg = np.zeros((3, 7))
+    y = q0.copy()
+    Sy = np.zeros((7, nx))
+    ys = np.zeros(7)
+    Ss = np.zeros((7, nx))
+    kk = np.zeros((4, 7))
+    dk = np.zeros((4, 7, nx))
+    Fq = np.zeros((7, 7))
+    A = np.zeros((7, 3))
+    Nm = np.zeros((7, 7))
+    empty = np.zeros(0)
+    for j in range(7):
+        Q[0, j] = q0[j]
+    for n in range(N):
+        for s in range(4):
+            if s == 0:
+                ys[:] = y
+                Ss[:, :] = Sy
+            else:
+                fac = h[n] * (0.5 if s < 3 else 1.0)
+                for j in range(7):
+                    ys[j] = y[j] + fac * kk[s - 1, j]
+                    for c in range(nx):
+                        Ss[j, c] = Sy[j, c] + fac * dk[s - 1, j, c]
+            idx = 4 * n + s
+            arm_state_jac(
+                ys, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
+                Ht, Js, pe, rg, dHt, dJs, dpe, drg,
+            )  # fmt: skip
+            zz = Z[idx] if has_z else empty
+            rates_jac(Ht, dHt, Ht_br, U[idx], zz, mode, piv, kk[s], Fq, A, Nm)
+            for r in range(7):
+                for c in range(nx):
+                    acc = 0.0
+                    for j in range(7):
+                        acc += Fq[r, j] * Ss[j, c]
+                    dk[s, r, c] = acc
+                for m in range(M1):
+                    b = Bst[idx, m]
+                    if b == 0.0:
+                        continue
+                    for j in range(3):
+                        dk[s, r, m * 3 + j] += A[r, j] * su * b
+                    if has_z:
+                        off = M1 * 3 + m * 7
+                        for k in range(7):
+                            dk[s, r, off + k] += Nm[r, k] * sz * b
+        for j in range(7):
+            y[j] += h[n] / 6.0 * (kk[0, j] + 2.0 * kk[1, j] + 2.0 * kk[2, j] + kk[3, j])
+            Q[n + 1, j] = y[j]
+            for c in range(nx):
+                Sy[j, c] += (
+                    h[n] / 6.0 * (dk[0, j, c] + 2.0 * dk[1, j, c] + 2.0 * dk[2, j, c] + dk[3, j, c])
+                )
+                S[n + 1, j, c] = Sy[j, c]
+    return Q, S
