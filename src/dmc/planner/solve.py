@@ -48,7 +48,11 @@ FTOL = 1e-4
 RATE_RTOL = 1e-6  # relative slack on the speed limits
 CLEARANCE_TOL = 5e-4  # [m] the dense check may find the clearance short by this much
 DENSE = 10  # the dense check's samples per optimizer interval
-WARM_MAXITER = 60  # SLSQP iterations a warm start gets before the default guess is tried
+#: SLSQP iterations a warm start gets before the default guess is tried. SLSQP starts each run
+#: with an identity Hessian, so even a small move costs C2 a new descent of its flat valley:
+#: re-solves after a move of up to 2 cm took 46-85 iterations (paper scenario), and a leash
+#: of 60 turned one of five into "no plan" (the cold starts then failed too).
+WARM_MAXITER = 100
 MAX_ROUNDS = 4  # SLSQP runs: the first, and re-runs after the dense check adds pairs or margin
 
 
