@@ -323,3 +323,38 @@ def test_speed_limits_from_the_urdf_hold(model, tmp_path):
         res = plan(slow, s.with_(case=case))
         assert np.abs(res.trajectory.dq_arm).max() <= 0.011
         assert np.abs(res.trajectory.dq_rw).max() <= 28
+
+
+def test_pruned_dense_check_finds_the_brute_force_minimum(model, rng):
+    """The dense check skips (interval, pair) combinations by a bound on how far each body can
+    have moved; on random motions (apart, grazing and through the bodies, the target spinning
+    or still) its least distance, pair and time equal the minimum over every pair at every
+    sample."""
+    from conftest import random_arm
+    from dmc.collision import dense_least_clearance, least_clearance
+    from dmc.rotations import exp_so3
+
+    cm = collision_model(model, DEFAULT_TARGET_BODY)
+    r_g0 = dmc_kinematics(model, np.asarray(PAPER_SCENARIO.q0_arm)).r_g_rel
+    R0, p0 = target_pose(np.asarray(PAPER_SCENARIO.target))
+    t = np.linspace(0.0, 20.0, 201)
+    kinds = set()
+    for k in range(12):
+        # a smooth random motion through four configurations: anywhere (mostly through some
+        # body), or near the clear start (apart, grazing)
+        knots = random_arm(rng, model, 4)
+        if k % 2 == 0:
+            knots = np.asarray(PAPER_SCENARIO.q0_arm) + rng.uniform(-0.15, 0.15, (4, 7)) * (k / 6)
+        tau = np.linspace(0.0, 3.0, len(t))
+        i = np.minimum(tau.astype(int), 2)
+        s = (tau - i) ** 2 * (3 - 2 * (tau - i))
+        q = knots[i] + s[:, None] * (knots[i + 1] - knots[i])
+        spin = rng.normal(size=3) * (0.02 if k % 2 else 0.0)
+        R_t = np.stack([exp_so3(spin * tk) @ R0 for tk in t])
+        p_t = np.broadcast_to(p0, (len(t), 3)) + (rng.normal(size=3) * 0.3 if k % 3 == 0 else 0)
+        full = least_clearance(cm, t, signed_distances(cm, model, q, R_t, p_t, r_g0))
+        fast = dense_least_clearance(cm, model, t, q, R_t, p_t, r_g0, 10)
+        assert fast.min_m == full.min_m
+        assert (fast.pair, fast.t_s) == (full.pair, full.t_s)
+        kinds.add("through" if full.min_m < 0 else "apart")
+    assert kinds == {"through", "apart"}

@@ -185,6 +185,81 @@ def seg_box_sd(a, b, h):
 
 
 @njit(cache=True, nogil=True)
+def _frames(q, tRm, tpm, r_g0, arm, R, p):
+    """Kernel frames relative to the base at arm angles q (7,): R (9, 3, 3), p (9, 3) (0 the
+    base, 1..7 the links, 8 the target at pose (tRm, tpm) in the inertial frame, placed as DMC
+    places the chaser: attitude fixed, centre of mass at r_g0)."""
+    Rpj, ppj, axis, mass, com, first_rest, w = arm
+    dt = q.dtype
+    rg = np.zeros(3, dt)
+    for i in range(3):
+        for j in range(3):
+            R[0, i, j] = 1.0 if i == j else 0.0
+        p[0, i] = 0.0
+    arm_frames(q, Rpj, ppj, axis, R[1:8], p[1:8])
+    for i in range(3):
+        rg[i] = first_rest[i]
+    for k in range(7):
+        for i in range(3):
+            acc = p[k + 1, i]
+            for j in range(3):
+                acc += R[k + 1, i, j] * com[k, j]
+            rg[i] += mass[k] * acc
+    for i in range(3):  # target pose relative to the base: x_rel = x_world - r_b
+        p[8, i] = tpm[i] - r_g0[i] + rg[i] / w
+        for j in range(3):
+            R[8, i, j] = tRm[i, j]
+
+
+@njit(cache=True, nogil=True)
+def _place(R, p, shapes, A, Bc, BR, Bo):
+    """Capsule end points A, Bc (C, 3) and box poses BR (K, 3, 3), Bo (K, 3) in the base frame."""
+    cap_body, cap_a, cap_b, _, box_body, box_R, box_c = shapes[:7]
+    for c in range(cap_body.shape[0]):
+        bd = cap_body[c]
+        for i in range(3):
+            acc_a = p[bd, i]
+            acc_b = p[bd, i]
+            for j in range(3):
+                acc_a += R[bd, i, j] * cap_a[c, j]
+                acc_b += R[bd, i, j] * cap_b[c, j]
+            A[c, i] = acc_a
+            Bc[c, i] = acc_b
+    for k in range(box_body.shape[0]):
+        bd = box_body[k]
+        for i in range(3):
+            acc = p[bd, i]
+            for j in range(3):
+                acc += R[bd, i, j] * box_c[k, j]
+                s = 0.0 * R[0, 0, 0]
+                for l in range(3):
+                    s += R[bd, i, l] * box_R[k, l, j]
+                BR[k, i, j] = s
+            Bo[k, i] = acc
+
+
+@njit(cache=True, nogil=True)
+def _pair_distance(n, shapes, A, Bc, BR, Bo, a_l, b_l):
+    """Signed distance [m] of pair n from the placed primitives."""
+    cap_r, box_h = shapes[3], shapes[7]
+    pair_kind, pair_i, pair_j = shapes[8], shapes[9], shapes[10]
+    i = pair_i[n]
+    j = pair_j[n]
+    if pair_kind[n] == 0:
+        d2 = seg_seg_sq(A[i], Bc[i], A[j], Bc[j])
+        return np.sqrt(d2 + TINY) - cap_r[i] - cap_r[j]
+    for r in range(3):  # end points in the box frame
+        acc_a = 0.0 * A[0, 0]
+        acc_b = 0.0 * A[0, 0]
+        for l in range(3):
+            acc_a += BR[j, l, r] * (A[i, l] - Bo[j, l])
+            acc_b += BR[j, l, r] * (Bc[i, l] - Bo[j, l])
+        a_l[r] = acc_a
+        b_l[r] = acc_b
+    return seg_box_sd(a_l, b_l, box_h[j]) - cap_r[i]
+
+
+@njit(cache=True, nogil=True)
 def clearances(Q, tR, tp, r_g0, arm, shapes):
     """Signed distances D (M, P) [m] of the P pairs at M arm configurations Q (M, 7).
 
@@ -195,13 +270,10 @@ def clearances(Q, tR, tp, r_g0, arm, shapes):
     Σ m c of base and wheels, w) of the arm; ``shapes``: the flat arrays of
     ``dmc.collision.CollisionModel`` (capsules, boxes, then the pairs).
     """
-    Rpj, ppj, axis, mass, com, first_rest, w = arm
-    cap_body, cap_a, cap_b, cap_r, box_body, box_R, box_c, box_h = shapes[:8]
-    pair_kind, pair_i, pair_j = shapes[8], shapes[9], shapes[10]
     M = Q.shape[0]
-    P = pair_kind.shape[0]
-    C = cap_body.shape[0]
-    K = box_body.shape[0]
+    P = shapes[8].shape[0]
+    C = shapes[0].shape[0]
+    K = shapes[4].shape[0]
     dt = Q.dtype
     D = np.zeros((M, P), dt)
     R = np.zeros((9, 3, 3), dt)
@@ -210,65 +282,102 @@ def clearances(Q, tR, tp, r_g0, arm, shapes):
     Bc = np.zeros((C, 3), dt)
     BR = np.zeros((K, 3, 3), dt)
     Bo = np.zeros((K, 3), dt)
-    rg = np.zeros(3, dt)
     a_l = np.zeros(3, dt)
     b_l = np.zeros(3, dt)
     for m in range(M):
-        for i in range(3):
-            for j in range(3):
-                R[0, i, j] = 1.0 if i == j else 0.0
-            p[0, i] = 0.0
-        arm_frames(Q[m], Rpj, ppj, axis, R[1:8], p[1:8])
-        for i in range(3):
-            rg[i] = first_rest[i]
-        for k in range(7):
-            for i in range(3):
-                acc = p[k + 1, i]
-                for j in range(3):
-                    acc += R[k + 1, i, j] * com[k, j]
-                rg[i] += mass[k] * acc
-        for i in range(3):  # target pose relative to the base: x_rel = x_world - r_b
-            p[8, i] = tp[m, i] - r_g0[i] + rg[i] / w
-            for j in range(3):
-                R[8, i, j] = tR[m, i, j]
-        for c in range(C):
-            bd = cap_body[c]
-            for i in range(3):
-                acc_a = p[bd, i]
-                acc_b = p[bd, i]
-                for j in range(3):
-                    acc_a += R[bd, i, j] * cap_a[c, j]
-                    acc_b += R[bd, i, j] * cap_b[c, j]
-                A[c, i] = acc_a
-                Bc[c, i] = acc_b
-        for k in range(K):
-            bd = box_body[k]
-            for i in range(3):
-                acc = p[bd, i]
-                for j in range(3):
-                    acc += R[bd, i, j] * box_c[k, j]
-                    s = 0.0 * R[0, 0, 0]
-                    for l in range(3):
-                        s += R[bd, i, l] * box_R[k, l, j]
-                    BR[k, i, j] = s
-                Bo[k, i] = acc
+        _frames(Q[m], tR[m], tp[m], r_g0, arm, R, p)
+        _place(R, p, shapes, A, Bc, BR, Bo)
         for n in range(P):
-            i = pair_i[n]
-            j = pair_j[n]
-            if pair_kind[n] == 0:
-                d2 = seg_seg_sq(A[i], Bc[i], A[j], Bc[j])
-                D[m, n] = np.sqrt(d2 + TINY) - cap_r[i] - cap_r[j]
-            else:
-                for r in range(3):  # end points in the box frame
-                    acc_a = 0.0 * R[0, 0, 0]
-                    acc_b = 0.0 * R[0, 0, 0]
-                    for l in range(3):
-                        acc_a += BR[j, l, r] * (A[i, l] - Bo[j, l])
-                        acc_b += BR[j, l, r] * (Bc[i, l] - Bo[j, l])
-                    a_l[r] = acc_a
-                    b_l[r] = acc_b
-                D[m, n] = seg_box_sd(a_l, b_l, box_h[j]) - cap_r[i]
+            D[m, n] = _pair_distance(n, shapes, A, Bc, BR, Bo, a_l, b_l)
     return D
+
+
+@njit(cache=True, nogil=True)
+def least_clearance_dense(Q, tR, tp, r_g0, arm, shapes, stride, rho):
+    """The least signed distance over every pair at M real configurations Q (M, 7) (target
+    poses tR (M, 3, 3), tp (M, 3)), the same as ``clearances(...).min()`` but without
+    evaluating the (interval, pair) combinations that cannot hold it.
+
+    Every ``stride``-th configuration is an anchor (M - 1 divisible by stride); all pairs are
+    evaluated there. Between two anchors, frame f moves its primitives by at most
+    δ_f = max |p_f - p_f(anchor)| + 2 sin(θ/2) ρ_f (θ its rotation from the anchor, ``rho``
+    (9,) [m] the farthest point of its primitives from its origin), and a signed distance of
+    two convex shapes changes by at most the sum of their displacements. So a pair whose
+    distance at either anchor, less the two frames' δ, exceeds the least distance found at
+    the anchors cannot hold the minimum inside the interval and is skipped there.
+    Returns (least distance [m], its pair, its configuration index).
+    """
+    M = Q.shape[0]
+    P = shapes[8].shape[0]
+    C = shapes[0].shape[0]
+    K = shapes[4].shape[0]
+    cap_body, box_body = shapes[0], shapes[4]
+    pair_kind, pair_i, pair_j = shapes[8], shapes[9], shapes[10]
+    Rs = np.zeros((M, 9, 3, 3))
+    ps = np.zeros((M, 9, 3))
+    for m in range(M):
+        _frames(Q[m], tR[m], tp[m], r_g0, arm, Rs[m], ps[m])
+    A = np.zeros((C, 3))
+    Bc = np.zeros((C, 3))
+    BR = np.zeros((K, 3, 3))
+    Bo = np.zeros((K, 3))
+    a_l = np.zeros(3)
+    b_l = np.zeros(3)
+    n_anchor = (M - 1) // stride + 1
+    Da = np.zeros((n_anchor, P))
+    best = np.inf
+    best_n = 0
+    best_m = 0
+    for k in range(n_anchor):
+        m = k * stride
+        _place(Rs[m], ps[m], shapes, A, Bc, BR, Bo)
+        for n in range(P):
+            d = _pair_distance(n, shapes, A, Bc, BR, Bo, a_l, b_l)
+            Da[k, n] = d
+            if d < best:
+                best, best_n, best_m = d, n, m
+    fi = np.zeros(P, np.int64)  # the frames of each pair's two primitives
+    fj = np.zeros(P, np.int64)
+    for n in range(P):
+        fi[n] = cap_body[pair_i[n]]
+        fj[n] = cap_body[pair_j[n]] if pair_kind[n] == 0 else box_body[pair_j[n]]
+    delta = np.zeros((2, 9))
+    cand = np.zeros(P, np.int64)
+    for k in range(n_anchor - 1):
+        m0 = k * stride
+        for e in range(2):  # displacement within the interval from each of its anchors
+            ma = m0 + e * stride
+            for f in range(9):
+                worst = 0.0
+                for m in range(m0 + 1, m0 + stride):
+                    dp = 0.0
+                    tr = 0.0  # trace of R(m) R(ma)^T
+                    for i in range(3):
+                        dp += (ps[m, f, i] - ps[ma, f, i]) ** 2
+                        for j in range(3):
+                            tr += Rs[m, f, i, j] * Rs[ma, f, i, j]
+                    chord = np.sqrt(max(0.0, 3.0 - tr))  # |R - R_a| = 2 sin(θ/2)
+                    v = np.sqrt(dp) + chord * rho[f]
+                    if v > worst:
+                        worst = v
+                delta[e, f] = worst
+        n_cand = 0
+        for n in range(P):
+            lb0 = Da[k, n] - delta[0, fi[n]] - delta[0, fj[n]]
+            lb1 = Da[k + 1, n] - delta[1, fi[n]] - delta[1, fj[n]]
+            if max(lb0, lb1) <= best:
+                cand[n_cand] = n
+                n_cand += 1
+        if n_cand == 0:
+            continue
+        for m in range(m0 + 1, m0 + stride):
+            _place(Rs[m], ps[m], shapes, A, Bc, BR, Bo)
+            for c in range(n_cand):
+                n = cand[c]
+                d = _pair_distance(n, shapes, A, Bc, BR, Bo, a_l, b_l)
+                if d < best:
+                    best, best_n, best_m = d, n, m
+    return best, best_n, best_m
 
 
 @njit(cache=True, nogil=True)

@@ -314,20 +314,58 @@ class Clearance(NamedTuple):
         min_m: [m] least signed distance over every pair and time.
         pair: the two body names; parts: the two primitive names.
         t_s: [s] when.
-        per_sample: (N,) [m] least distance over all pairs at each time.
     """
 
     min_m: float
     pair: tuple[str, str]
     parts: tuple[str, str]
     t_s: float
-    per_sample: NDArray[np.floating]
 
 
 def least_clearance(cm: CollisionModel, t: Array, D: Array) -> Clearance:
     """Summarise distances D (N, P) [m] at times t (N,) [s]."""
     n, p = np.unravel_index(int(np.argmin(D)), D.shape)
-    return Clearance(float(D[n, p]), cm.pair_bodies[p], cm.pair_parts[p], float(t[n]), D.min(1))
+    return Clearance(float(D[n, p]), cm.pair_bodies[p], cm.pair_parts[p], float(t[n]))
+
+
+def frame_radii(cm: CollisionModel) -> Array:
+    """(9,) [m] per kernel frame (0 base, 1..7 links, 8 target): the farthest point of its
+    primitives from the frame's origin (capsule end + radius, box centre + half diagonal)."""
+    rho = np.zeros(9)
+    for c in range(len(cm.cap_body)):
+        r = max(np.linalg.norm(cm.cap_a[c]), np.linalg.norm(cm.cap_b[c])) + cm.cap_r[c]
+        rho[cm.cap_body[c]] = max(rho[cm.cap_body[c]], r)
+    for k in range(len(cm.box_body)):
+        r = np.linalg.norm(cm.box_c[k]) + np.linalg.norm(cm.box_h[k])
+        rho[cm.box_body[k]] = max(rho[cm.box_body[k]], r)
+    return rho
+
+
+def dense_least_clearance(
+    cm: CollisionModel,
+    model: ChaserModel,
+    t: Array,
+    q_arm: Array,
+    R_inertial_target: Array,
+    p_inertial_target: Array,
+    r_g0: Array,
+    stride: int,
+) -> Clearance:
+    """:func:`least_clearance` of :func:`signed_distances` at times t (N,) [s] (arm angles
+    (N, 7) [rad], target poses (N, 3, 3), (N, 3) [m]), computed only where the minimum can be:
+    every pair at every ``stride``-th sample, and between those only the pairs that the
+    motion since the nearest of them could have brought down to the least distance found
+    (``_distance_kernels.least_clearance_dense``; the same value, far fewer evaluations)."""
+    q = np.ascontiguousarray(q_arm, dtype=float)
+    if (len(q) - 1) % stride:
+        raise ValueError(f"{len(q)} samples are not a whole number of intervals of {stride}")
+    tR = np.ascontiguousarray(R_inertial_target, dtype=float)
+    tp = np.ascontiguousarray(p_inertial_target, dtype=float)
+    arm, shapes = _shapes(cm, model)
+    d, p, n = _distance_kernels.least_clearance_dense(
+        q, tR, tp, np.asarray(r_g0, dtype=float), arm, shapes, stride, frame_radii(cm)
+    )
+    return Clearance(float(d), cm.pair_bodies[p], cm.pair_parts[p], float(t[n]))
 
 
 def clearance_by(cm: CollisionModel, D: Array, key: str = "group") -> dict[str, Array]:

@@ -28,7 +28,7 @@ from scipy.optimize import minimize
 from threadpoolctl import ThreadpoolController
 
 from dmc.capture import ANG_RATE_TOL, AXIS_TOL_DEG
-from dmc.collision import Clearance, least_clearance
+from dmc.collision import Clearance, dense_least_clearance
 from dmc.errors import CancelledError, InfeasiblePlanError
 from dmc.metrics import Metrics, plan_metrics
 from dmc.planner.problem import Problem
@@ -240,7 +240,10 @@ def solve(
 def dense_clearance(problem: Problem, x: NDArray) -> Clearance:
     """The least clearance of x's motion on a grid DENSE times finer than the optimizer's."""
     t = np.linspace(0.0, problem.scenario.t_f, DENSE * (len(problem.t_opt) - 1) + 1)
-    return least_clearance(problem.collision, t, problem.distances(problem.q_opt(x, t), t))
+    R_t, p_t = problem.target_poses(t)
+    return dense_least_clearance(
+        problem.collision, problem.model, t, problem.q_opt(x, t), R_t, p_t, problem.r_g0, DENSE
+    )
 
 
 def _refine(problem: Problem, x: NDArray, dense: Clearance) -> bool:
