@@ -358,3 +358,28 @@ def test_pruned_dense_check_finds_the_brute_force_minimum(model, rng):
         assert (fast.pair, fast.t_s) == (full.pair, full.t_s)
         kinds.add("through" if full.min_m < 0 else "apart")
     assert kinds == {"through", "apart"}
+
+
+@pytest.mark.parametrize("case", ("C1", "C4"))
+def test_screening_prefilter_keeps_every_near_item(model, case, rng):
+    """The optimizer's clearance items are picked with the exact model as a prefilter (a sphere
+    stands out of its capsule by at most CHAIN_INFLATION); they equal those of every sphere
+    pair evaluated at every sample, on the guess and on perturbed motions. Each sphere pair's
+    parent is the exact pair of the capsule it covers."""
+    from dmc.planner.problem import build_problem
+    from dmc.planner.screening import SCREEN_M, SCREEN_SAMPLES, screen_items
+
+    prob = build_problem(model, PAPER_SCENARIO.with_(case=case))
+    ch, ex = prob.chains, prob.collision
+    for k in range(ch.n_pairs):
+        assert ex.pair_bodies[ch.pair_parent[k]] == ch.pair_bodies[k]
+        assert ex.pair_parts[ch.pair_parent[k]] == ch.pair_parts[k]
+    for x in (prob.x0, prob.x0 + 0.05 * rng.normal(size=prob.x0.shape)):
+        D = prob.chain_distances(prob.q_opt(x), prob.t_opt)
+        near = D < prob.scenario.clearance + SCREEN_M
+        wide = near.copy()
+        for s in range(1, SCREEN_SAMPLES + 1):
+            wide[s:] |= near[:-s]
+            wide[:-s] |= near[s:]
+        wide[0] = False
+        assert np.array_equal(screen_items(prob, x), np.argwhere(wide))

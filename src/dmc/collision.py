@@ -66,6 +66,8 @@ class CollisionModel:
             pair_j: (P,) capsule or box index.
         pair_bodies: (P,) the two body names of each pair; pair_parts: (P,) the two part names.
         pair_group: (P,) "base", "self" or "target".
+        pair_parent: (P,) the pair of the exact model each pair stands for (a sphere of a
+            chain stands for the capsule it covers; in the exact model, the pair itself).
         ee_inner_radius: [m] the least distance from the grasp point to the surface of the end
             effector's own shapes (how close the grasp point itself can get to anything).
     """
@@ -88,6 +90,7 @@ class CollisionModel:
     pair_bodies: tuple[tuple[str, str], ...]
     pair_parts: tuple[tuple[str, str], ...]
     pair_group: tuple[str, ...]
+    pair_parent: NDArray[np.int64]
     ee_inner_radius: float
 
     @property
@@ -148,6 +151,11 @@ def _collision_model(model: ChaserModel, target_body: TargetBody, chains: bool) 
     links += [(7, 7, EE_LINK, p.transformed(R_ee, p_ee)) for p in model.collision[ee]]
     target = [(TARGET_FRAME, -1, "target", p) for p in target_body.primitives]
     movers = [(f, g, o, sp) for f, g, o, p in links for sp in sphere_chain(p)] if chains else links
+    mover_link = (
+        [l for l, (_, _, _, p) in enumerate(links) for _ in sphere_chain(p)]
+        if chains
+        else list(range(len(links)))
+    )
     shapes = base + movers + target + (links if chains else [])
     others = shapes[len(shapes) - len(links) :] if chains else movers
     off_m = len(base)
@@ -160,7 +168,7 @@ def _collision_model(model: ChaserModel, target_body: TargetBody, chains: bool) 
         index.append(len(boxes) if prim.is_box else len(caps))
         (boxes if prim.is_box else caps).append(n)
 
-    kinds, pi, pj, bodies, parts, groups = [], [], [], [], [], []
+    kinds, pi, pj, bodies, parts, groups, parent = [], [], [], [], [], [], []
 
     def add(m: int, n: int, group: str) -> None:
         a, b = shapes[m], shapes[n]
@@ -175,7 +183,15 @@ def _collision_model(model: ChaserModel, target_body: TargetBody, chains: bool) 
         parts.append((a[3].name, b[3].name))
         groups.append(group)
 
+    # a sphere of link primitive l pairs with the same shapes, in the same order, as l does in
+    # the exact model, whose pairs of l start at offset[l]
+    offset, prev, per_link = 0, -1, 0
     for m, (_, gm, own_m, _) in enumerate(movers, start=off_m):
+        l_m = mover_link[m - off_m]
+        if prev >= 0 and l_m != prev:
+            offset += per_link
+        prev = l_m
+        first = len(kinds)
         if gm >= 2:
             for n in range(len(base)):
                 add(m, n, "base")
@@ -185,6 +201,8 @@ def _collision_model(model: ChaserModel, target_body: TargetBody, chains: bool) 
         for n, (_, _, _, prim_n) in enumerate(target, start=off_m + len(movers)):
             if not (own_m in GRASPING_LINKS and target_body.is_fixture(prim_n)):
                 add(m, n, "target")
+        per_link = len(kinds) - first
+        parent.extend(range(offset, offset + per_link))
 
     def arr(rows, shape):
         return np.ascontiguousarray(np.array(rows, dtype=float).reshape(shape))
@@ -211,6 +229,7 @@ def _collision_model(model: ChaserModel, target_body: TargetBody, chains: bool) 
         pair_bodies=tuple(bodies),
         pair_parts=tuple(parts),
         pair_group=tuple(groups),
+        pair_parent=np.array(parent, dtype=np.int64),
         ee_inner_radius=max(0.0, float(inner)),
     )
 

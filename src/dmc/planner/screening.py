@@ -9,6 +9,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from dmc.collision import CHAIN_INFLATION, sphere_distances
+
 if TYPE_CHECKING:
     from dmc.planner.problem import Problem
 
@@ -43,8 +45,18 @@ def screen_items(prob: Problem, x: Array, keep: Array | None = None) -> Array:
     """(sample, chain pair) items to constrain: those within clearance + SCREEN_M along the
     motion of x on the optimizer grid, widened by SCREEN_SAMPLES samples either side (the
     motion changes while it is optimized), t = 0 excepted; joined with ``keep``."""
-    D = prob.chain_distances(prob.q_opt(x), prob.t_opt)  # (N, P)
-    near = D < prob.scenario.clearance + SCREEN_M
+    t, q = prob.t_opt, prob.q_opt(x)
+    thr = prob.scenario.clearance + SCREEN_M
+    # a sphere stands out of the capsule it covers by at most CHAIN_INFLATION, so its distance
+    # is below thr only where the capsule's exact one is below thr + CHAIN_INFLATION: the
+    # cheaper exact model picks the (sample, pair) items worth a sphere distance
+    exact = prob.distances(q, t)  # (N, P_exact)
+    cand = np.argwhere(exact[:, prob.chains.pair_parent] < thr + CHAIN_INFLATION)
+    near = np.zeros((len(t), prob.chains.n_pairs), dtype=bool)
+    if len(cand):
+        R_t, p_t = prob.target_poses(t)
+        D = sphere_distances(prob.chains, prob.model, q, cand, R_t, p_t, prob.r_g0)[0]
+        near[cand[:, 0], cand[:, 1]] = D < thr
     wide = near.copy()
     for k in range(1, SCREEN_SAMPLES + 1):
         wide[k:] |= near[:-k]
