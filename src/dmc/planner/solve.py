@@ -53,6 +53,10 @@ DENSE = 10  # the dense check's samples per optimizer interval
 #: re-solves after a move of up to 2 cm took 46-85 iterations (paper scenario), and a leash
 #: of 60 turned one of five into "no plan" (the cold starts then failed too).
 WARM_MAXITER = 100
+#: a run whose sampled constraints are still this far off (m, cm/s, fraction of a limit) did
+#: not converge: it is not run again with more clearance pairs (measured: such re-runs of a
+#: C2 request took 16 s and ended no nearer)
+UNCONVERGED = 1e-2
 MAX_ROUNDS = 4  # SLSQP runs: the first, and re-runs after the dense check adds pairs or margin
 
 
@@ -215,6 +219,9 @@ def solve(
             njev + int(getattr(res, "njev", 0)),
         )
         dense = dense_clearance(problem, x)
+        ev_x = problem.evaluate(x)
+        if _violation(ev_x.eq, ev_x.ineq) > UNCONVERGED:
+            break  # the run failed at its own samples: more pairs or margin would not help
         if not _refine(problem, x, dense):
             break
     ev = problem.evaluate(x)
