@@ -12,7 +12,8 @@ by how much, and carries the solver report.
 The clearance is constrained at the samples for the pairs that come near (``screen_items``);
 when the dense check finds a pair that was screened out, or a dip between samples, the solve
 adds the pair (or raises the margin at the samples by the dip) and continues from where it was,
-up to ``MAX_ROUNDS`` times.
+up to ``MAX_ROUNDS`` times; a run that failed at its own samples (``UNCONVERGED``) is not
+re-run. ``plan`` and ``solve`` run BLAS on one thread (``one_blas_thread``).
 """
 
 from __future__ import annotations
