@@ -10,6 +10,7 @@ import json
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -443,8 +444,8 @@ class Session:
             if key in self.ui.plots:
                 self._figs[key] = FigureJson.compact(fig)
                 self.ui.plots[key].figure = self._figs[key].with_cursor(self.t)  # type: ignore[assignment]
-        if figures and self.presentation is not None:
-            self.presentation.refresh()
+        if figures:
+            self._on_presentation(lambda p: p.refresh())
         if figures:
             self.events.append((time.perf_counter(), "charts", None))
 
@@ -507,8 +508,7 @@ class Session:
         for key, h in self.ui.plots.items():
             if self._figs[key].fig.get("data"):
                 h.figure = self._figs[key].with_cursor(self.t)  # type: ignore[assignment]
-        if self.presentation is not None:
-            self.presentation.refresh()
+        self._on_presentation(lambda p: p.refresh())
 
     def _playback_loop(self) -> None:
         last = time.monotonic()
@@ -578,12 +578,18 @@ class Session:
 
     def set_tour_paused(self, paused: bool) -> None:
         self.ui.playing.value = not paused
-        if self.presentation is not None:
-            self.presentation.set_paused(paused)
+        self._on_presentation(lambda p: p.set_paused(paused))
 
     def show_tour_chart(self, key: str) -> None:
-        if self.presentation is not None:
-            self.presentation.show_chart(key)
+        self._on_presentation(lambda p: p.show_chart(key))
+
+    def _on_presentation(self, act: Callable[[Presentation], None]) -> None:
+        """Run ``act`` on the presentation panel if it is open, under the session's lock: the
+        tour, playback and result threads use the panel while the user may close it (a closed
+        panel's handles are removed, and viser refuses to assign to them)."""
+        with self._lock:
+            if self.presentation is not None:
+                act(self.presentation)
 
     def restart_playback(self, speed: float) -> None:
         """Play the plan shown from t = 0 at ``speed`` (once)."""
@@ -599,8 +605,7 @@ class Session:
     def show_caption(self, title: str, text: str) -> None:
         """A tour caption: in the presentation panel (large) and in the control panel."""
         self.ui.caption.content = f"### {title}\n{text}"
-        if self.presentation is not None:
-            self.presentation.show_caption(title, text)
+        self._on_presentation(lambda p: p.show_caption(title, text))
 
     # ================================================================ misc
     def _notify(self, title: str, body: str, color: str) -> None:

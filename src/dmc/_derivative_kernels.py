@@ -248,7 +248,7 @@ def rates_jac(Ht, dHt, Ht_br, u, z, mode, piv, out, Fq, Au, Nz):
             acc += Ht[i, k] * lam[i]
         out[k] = acc
     # dλ = (A Aᵀ)⁻¹ (-dA φ̇_m - A dAᵀλ);  dφ̇_m = dAᵀ λ + Aᵀ dλ
-    r = np.zeros(3)
+    rr = np.zeros(3)
     dAtl = np.zeros(7)
     dlam = np.zeros(3)
     for jj in range(7):
@@ -261,11 +261,11 @@ def rates_jac(Ht, dHt, Ht_br, u, z, mode, piv, out, Fq, Au, Nz):
             acc = 0.0
             for k in range(7):  # dA z + dA Aᵀλ = dA φ̇_m
                 acc -= dHt[i, k, jj] * out[k] + Ht[i, k] * dAtl[k]
-            r[i] = acc
+            rr[i] = acc
         for i in range(3):
             acc = 0.0
             for m in range(3):
-                acc += inv[i, m] * r[m]
+                acc += inv[i, m] * rr[m]
             dlam[i] = acc
         for k in range(7):
             acc = dAtl[k]

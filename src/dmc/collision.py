@@ -168,7 +168,8 @@ def _collision_model(model: ChaserModel, target_body: TargetBody, chains: bool) 
         index.append(len(boxes) if prim.is_box else len(caps))
         (boxes if prim.is_box else caps).append(n)
 
-    kinds, pi, pj, bodies, parts, groups, parent = [], [], [], [], [], [], []
+    kinds, pi, pj, bodies, parts, groups = [], [], [], [], [], []
+    parent: list[int] = []
 
     def add(m: int, n: int, group: str) -> None:
         a, b = shapes[m], shapes[n]
