@@ -16,6 +16,7 @@ stops a solve when the shared ``latest`` value no longer holds that request's id
 from __future__ import annotations
 
 import itertools
+import logging
 import multiprocessing as mp
 import threading
 import time
@@ -154,13 +155,13 @@ class SolverPool:
     def _dispatch(self) -> None:
         while True:
             with self._cv:
-                while not self._closed and not (self._turn and self._idle()):
+                while not self._closed and not (self._idle() and self._next() is not None):
                     self._cv.wait()
                 if self._closed:
                     return
-                slot = self._idle()
-                assert slot is not None and slot.conn is not None
-                cid = self._turn.popleft()
+                slot, cid = self._idle(), self._next()
+                assert slot is not None and slot.conn is not None and cid is not None
+                self._turn.remove(cid)
                 req = self._pending.pop(cid)
                 slot.job = (cid, req["id"])
                 slot.cancel_at = None
@@ -172,6 +173,14 @@ class SolverPool:
                     self._pending.setdefault(cid, req)
                     self._turn.appendleft(cid)
                     slot.ready = False
+
+    def _next(self) -> int | None:
+        """The first channel in turn whose own earlier request is not still running (one
+        request per tab at a time: a live re-plan waits for the one before it, whose plan it
+        would only overtake, rather than take the other core; a request that interrupted
+        the running one goes at once)."""
+        busy = {s.job[0] for s in self._slots if s.job is not None and s.cancel_at is None}
+        return next((c for c in self._turn if c not in busy), None)
 
     def _idle(self) -> _Slot | None:
         for s in self._slots:
@@ -275,7 +284,12 @@ class PoolChannel:
         self.ready = pool.ready
 
     def deliver(self, msg: Message) -> None:
-        self._on_message(msg)
+        """Hand a message to the tab; a tab that fails on it is logged, and the reader thread
+        (which serves every later message of that process) goes on."""
+        try:
+            self._on_message(msg)
+        except Exception:
+            logging.getLogger(__name__).exception("a tab failed on a %s message", msg.get("type"))
 
     def submit(
         self,
@@ -287,8 +301,9 @@ class PoolChannel:
     ) -> int:
         """Queue a ``solve``, ``compare`` or ``sweep`` request; returns its id. A waiting
         older one goes stale; a running one is stopped unless ``interrupt`` is false (live
-        re-planning: it finishes and its plan is shown while the newer one runs, on another
-        process if one is free). ``extra``: more fields of the request: the chaser's
+        re-planning: it finishes and its plan is shown, and the newer one runs after it; a
+        tab has one request running at a time, so its previews do not take the other core
+        only to be overtaken). ``extra``: more fields of the request: the chaser's
         description (``urdf`` text, ``urdf_name``) to plan for another than the package's,
         ``live`` (skip the charts)."""
         return self.pool._submit(self, kind, scenario, warm, extra, interrupt)

@@ -72,6 +72,7 @@ class Session:
         self._live_ids: set[int] = set()  # live re-plans (gizmo drag) whose plan may still show
         self._shown_id = 0  # request id of the plan on screen
         self._last_live = 0.0
+        self._dragging = False  # the grasp point's gizmo is being dragged (live re-planning)
         self.compare_rows: dict | None = None
         self.t = 0.0
         self.closed = False
@@ -185,10 +186,11 @@ class Session:
             return
         s = self.scenario.with_(target=tuple(float(v) for v in pos))
         now = time.perf_counter()
+        self._dragging = event.phase != "end"
         if event.phase != "end":
             if now - self._last_live >= LIVE_PERIOD_S:
                 self._last_live = now
-                self.write_inputs(s, move_gizmo=False)
+                self.write_inputs(s, move_gizmo=False, keys=TARGET_KEYS)
                 self.last_input_at = now
                 self._submit(s, live=True)
             return
@@ -197,20 +199,26 @@ class Session:
         self._debounce.cancel()
         self._submit(s)
 
-    def write_inputs(self, s: Scenario, move_gizmo: bool = True) -> None:
-        """Put a scenario's values into the widgets without triggering solves."""
+    def write_inputs(
+        self, s: Scenario, move_gizmo: bool = True, keys: tuple[str, ...] | None = None
+    ) -> None:
+        """Put a scenario's values into the widgets without triggering solves (``keys``: only
+        those number inputs, as during a drag of the grasp point)."""
         self._quiet += 1
         try:
             for key, v in input_values(s).items():
+                if keys is not None and key not in keys:
+                    continue
                 lo, hi = INPUTS[key][3], INPUTS[key][4]
                 self.ui.inputs[key].value = min(max(v, lo), hi)
-            self.ui.case.value = s.case
-            ax = tuple(float(a) for a in self.ui.spin_axis.value)
-            rate, axis = spin_rate_and_axis(s, (ax[0], ax[1], ax[2]))
-            self.ui.spin_rate.value = rate
-            self.ui.spin_axis.value = axis
-            self.ui.match.value = s.match_orientation
-            self.ui.case_help.content = f"<small>{CASE_DESCRIPTIONS[s.case]}</small>"
+            if keys is None:
+                self.ui.case.value = s.case
+                ax = tuple(float(a) for a in self.ui.spin_axis.value)
+                rate, axis = spin_rate_and_axis(s, (ax[0], ax[1], ax[2]))
+                self.ui.spin_rate.value = rate
+                self.ui.spin_axis.value = axis
+                self.ui.match.value = s.match_orientation
+                self.ui.case_help.content = f"<small>{CASE_DESCRIPTIONS[s.case]}</small>"
         finally:
             self._quiet -= 1
         self.scene.set_target(np.array(s.target), move_gizmo=move_gizmo)
@@ -344,6 +352,14 @@ class Session:
         return "The last good plan stays on screen." if self.result is not None else ""
 
     def _on_worker(self, msg: dict[str, Any]) -> None:
+        # each solver process's messages arrive on its own thread: one message at a time here,
+        # so that two live plans landing together cannot both pass the newest-plan check or
+        # rebuild the scene's plan handles at once (the session's lock: a submit, which holds
+        # it, may deliver a "cancelled" in its own thread)
+        with self._lock:
+            self._handle_worker(msg)
+
+    def _handle_worker(self, msg: dict[str, Any]) -> None:
         if self.closed:
             return
         kind = msg["type"]
@@ -378,6 +394,8 @@ class Session:
             self._set_figures(msg["figures"])
             return
         if kind == "progress":
+            if rid in self._live_ids:
+                return  # a live preview takes a few iterations: its plan shows as it lands
             self.ui.status.content = (
                 f"**Solving {self.scenario.case}**: iteration {msg['iteration']}, "
                 f"constraint violation {msg['violation']:.2e}, {msg['elapsed_s']:.2f} s"
@@ -501,8 +519,11 @@ class Session:
         self._update_cursors(force=True)
 
     def _update_cursors(self, force: bool = False) -> None:
+        """Move the charts' time cursors (each re-sends its figure: at most every 0.5 s, and
+        not while the grasp point is dragged, when the charts wait for the released plan and
+        the browser's time goes to the live plans)."""
         now = time.monotonic()
-        if not force and now - self._last_cursor < 0.5:
+        if not force and (now - self._last_cursor < 0.5 or self._dragging):
             return
         self._last_cursor = now
         for key, h in self.ui.plots.items():

@@ -19,8 +19,10 @@ Message = dict[str, Any]
 #: Seconds a solve may ignore a cancel before the worker is killed and replaced.
 KILL_AFTER_S = 3.0
 #: SLSQP iterations of a live re-plan (gizmo dragged): warm-started from the plan on screen,
-#: a few iterations restore every constraint for a grasp point a few mm away; the path is
-#: polished by the full solve on release. A preview that is not feasible is not shown.
+#: a few iterations restore every constraint for a grasp point a few mm away, and the preview
+#: stops at the first iterate that keeps them all (``until_feasible``; going on to shorten
+#: the path, C2's iterates left the constraints again and most previews were not shown); the
+#: path is polished by the full solve on release. A preview that is not feasible is not shown.
 LIVE_MAXITER = 10
 
 
@@ -62,10 +64,10 @@ def answer(msg: Message, send: Callable[[Message], None], wanted: Callable[[], b
 
         scenario = Scenario.from_dict(sc)
         x0 = None if warm is None else np.asarray(warm, dtype=float)
-        if live:  # a preview while the gizmo moves: a few warm iterations, no second tries
+        if live:  # a preview while the gizmo moves: the first feasible warm iterate, no retries
             res = plan(
                 model, scenario, warm_start=x0, progress=progress, maxiter=LIVE_MAXITER,
-                fallback=False,
+                until_feasible=True, fallback=False,
             )  # fmt: skip
         else:
             res = plan(model, scenario, warm_start=x0, progress=progress)

@@ -255,6 +255,30 @@ def test_plans_pass_an_outside_mesh_check(paper_plans, tmp_path):
         assert res.metrics.min_clearance_m >= res.scenario.clearance - 5e-4
 
 
+def test_a_live_preview_stops_early_and_still_passes_the_outside_checks(
+    model, paper_plans, tmp_path
+):
+    """The dashboard's live re-planning (``until_feasible``): a warm start a few mm away stops
+    at the first iterate that keeps every constraint, before the full re-solve would, and what
+    it returns is flyable: eqs. (5)-(8) from its trajectory, the meshes apart by the margin."""
+    from dmc.export import save_plan
+    from dmc.planner.solve import PREVIEW_MESSAGE
+
+    base = paper_plans["C2"]
+    s = base.scenario.with_(target=(1.803, -1.798, 1.698))
+    full = plan(model, s, warm_start=base.x, fallback=False)
+    prev = plan(model, s, warm_start=base.x, fallback=False, maxiter=10, until_feasible=True)
+    assert prev.report.message == PREVIEW_MESSAGE
+    assert prev.report.iterations < full.report.iterations
+    tr = prev.trajectory
+    assert np.linalg.norm(tr.ee_pos[-1] - np.array(s.target)) < 1e-3
+    assert np.linalg.norm(tr.ee_vel[-1] - np.array(s.v_final)) < 1e-4
+    assert np.all(tr.q_arm >= model.q_lower[:7]) and np.all(tr.q_arm <= model.q_upper[:7])
+    assert np.abs(tr.tau_rw).max() <= s.tau_max * (1 + 1e-9)
+    d, pair, t = outside_min_clearance(save_plan(tmp_path / "preview.csv", prev), s)
+    assert d >= s.clearance - 1e-3, (d, pair, t)
+
+
 def test_blind_plan_cuts_through_the_base_and_the_flyable_one_goes_around(model, tmp_path):
     """The paper's own plan (shape-blind) sinks the arm into the chaser's body; the same
     request with the clearance is planned around it (outside mesh check on both)."""

@@ -85,6 +85,48 @@ def test_newest_request_of_a_tab_wins_and_a_flood_does_not_starve_others(pool):
     b.ch.close()
 
 
+def test_a_tabs_live_re_plans_run_one_after_another(pool):
+    """A live re-plan (dragged gizmo) does not stop the one running, and does not take the
+    other, idle process either: it starts when the one before it has answered."""
+    from app.pool import is_final
+
+    t = Tab(pool)
+    first = t.ch.submit("solve", _scenario(1), None, {"live": True}, interrupt=False)
+    end = time.monotonic() + 120
+    while not any(s.job and s.job[1] == first for s in pool._slots):
+        assert time.monotonic() < end, "no process took the request"
+        time.sleep(0.01)
+    second = t.ch.submit("solve", _scenario(2), None, {"live": True}, interrupt=False)
+    seen: list[tuple[int, str]] = []
+    while not any(i == second and is_final(m) for i, m in seen):
+        msg = t.q.get(timeout=120)
+        seen.append((msg["id"], msg))
+    ids = [i for i, _ in seen]
+    assert first in ids and second in ids
+    assert max(k for k, i in enumerate(ids) if i == first) < ids.index(second)
+    assert any(i == first and m["type"] == "done" for i, m in seen)  # not cancelled
+    t.ch.close()
+
+
+def test_a_tab_that_fails_on_a_message_still_gets_the_next(pool):
+    """A bug in a tab's handler is logged; the process's reader goes on delivering (before,
+    the reader thread died and that process's answers were lost to every tab)."""
+
+    class Flaky(Tab):
+        failed = False
+
+        def __call__(self, msg):
+            if not self.failed:
+                self.failed = True
+                raise RuntimeError("a bug in the tab")
+            super().__call__(msg)
+
+    t = Flaky(pool)
+    rid = t.ch.submit("solve", _scenario(3))
+    assert t.wait({"done"})["id"] == rid and t.failed
+    t.ch.close()
+
+
 def test_a_dead_process_is_replaced_and_its_tab_told(pool):
     t = Tab(pool)
     t.ch.submit("solve", _scenario(3))

@@ -147,10 +147,11 @@ def free_floating_attitude(model: ChaserModel, t: Array, q: Array, dq: Array) ->
         t: (N,) [s]; q, dq: (N, n) joint angles and rates (arm and wheels).
     """
     omega = base_angular_velocity(model, q, dq)
+    step = exp_so3(np.diff(t)[:, None] * 0.5 * (omega[:-1] + omega[1:]))  # (N - 1, 3, 3)
     R = np.empty((len(t), 3, 3))
     R[0] = np.eye(3)
     for k in range(len(t) - 1):
-        R[k + 1] = R[k] @ exp_so3((t[k + 1] - t[k]) * 0.5 * (omega[k] + omega[k + 1]))
+        R[k + 1] = R[k] @ step[k]
     c_rel = center_of_mass(model, link_poses(model, q))  # in base frame, base at origin
     p = c_rel[0] - np.einsum("nij,nj->ni", R, c_rel)
     return FreeFloatingBase(R, p, omega)

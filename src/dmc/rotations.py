@@ -93,33 +93,31 @@ def rotation_angle(R: NDArray[np.floating]) -> NDArray[np.floating]:
 
 
 def wxyz_from_matrix(R: NDArray[np.floating]) -> NDArray[np.floating]:
-    """Unit quaternion ``wxyz`` (..., 4) with w >= 0 from a rotation matrix (..., 3, 3)."""
+    """Unit quaternion ``wxyz`` (..., 4) with w >= 0 from a rotation matrix (..., 3, 3).
+
+    Shepperd's method, batched: from the largest of w², x², y², z² (trace > 0: w)."""
     R = np.asarray(R, dtype=float)
-    flat = R.reshape(-1, 3, 3)
-    out = np.empty((flat.shape[0], 4))
-    for n, m in enumerate(flat):
-        t = np.trace(m)
-        if t > 0:
-            s = 2.0 * np.sqrt(t + 1.0)
-            q = [
-                0.25 * s,
-                (m[2, 1] - m[1, 2]) / s,
-                (m[0, 2] - m[2, 0]) / s,
-                (m[1, 0] - m[0, 1]) / s,
-            ]
-        else:
-            i = int(np.argmax(np.diag(m)))
-            j, k = (i + 1) % 3, (i + 2) % 3
-            s = 2.0 * np.sqrt(1.0 + m[i, i] - m[j, j] - m[k, k])
-            q = [0.0, 0.0, 0.0, 0.0]
-            q[0] = (m[k, j] - m[j, k]) / s
-            q[1 + i] = 0.25 * s
-            q[1 + j] = (m[j, i] + m[i, j]) / s
-            q[1 + k] = (m[k, i] + m[i, k]) / s
-        qa = np.asarray(q)
-        qa /= np.linalg.norm(qa)
-        out[n] = qa if qa[0] >= 0 else -qa
-    return out.reshape(*R.shape[:-2], 4)
+    m = R.reshape(-1, 3, 3)
+    tr = np.trace(m, axis1=1, axis2=2)
+    cand = np.empty((4, m.shape[0], 4))  # the quaternion computed from each of the four cases
+    s = 2.0 * np.sqrt(np.maximum(tr + 1.0, 1e-300))
+    cand[0] = np.stack(
+        [0.25 * s, (m[:, 2, 1] - m[:, 1, 2]) / s, (m[:, 0, 2] - m[:, 2, 0]) / s,
+         (m[:, 1, 0] - m[:, 0, 1]) / s], axis=-1,
+    )  # fmt: skip
+    for i in range(3):
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * np.sqrt(np.maximum(1.0 + m[:, i, i] - m[:, j, j] - m[:, k, k], 1e-300))
+        c = cand[1 + i]
+        c[:, 0] = (m[:, k, j] - m[:, j, k]) / s
+        c[:, 1 + i] = 0.25 * s
+        c[:, 1 + j] = (m[:, j, i] + m[:, i, j]) / s
+        c[:, 1 + k] = (m[:, k, i] + m[:, i, k]) / s
+    which = np.where(tr > 0, 0, 1 + np.argmax(np.diagonal(m, axis1=1, axis2=2), axis=1))
+    q = cand[which, np.arange(m.shape[0])]
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    q *= np.where(q[:, :1] >= 0, 1.0, -1.0)
+    return q.reshape(*R.shape[:-2], 4)
 
 
 def matrix_from_wxyz(q: NDArray[np.floating]) -> NDArray[np.floating]:

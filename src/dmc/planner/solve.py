@@ -59,6 +59,11 @@ WARM_MAXITER = 100
 #: C2 request took 16 s and ended no nearer)
 UNCONVERGED = 1e-2
 MAX_ROUNDS = 4  # SLSQP runs: the first, and re-runs after the dense check adds pairs or margin
+#: a preview (``until_feasible``) stops at the first iterate whose every sampled row, screened
+#: or not, is kept within this (m, cm/s, rad, fraction of a limit): well inside the acceptance
+#: tolerances above (the rows carry JOINT_MARGIN, INNER and the clearance pad besides)
+PREVIEW_TOL = 1e-4
+PREVIEW_MESSAGE = "stopped at the first feasible iterate (a preview: not yet the shortest path)"
 
 
 _F = TypeVar("_F", bound=Callable)
@@ -154,6 +159,7 @@ def solve(
     maxiter: int = 200,
     warm_started: bool = False,
     t_start: float | None = None,
+    until_feasible: bool = False,
 ) -> PlanResult:
     """Run SLSQP with exact gradients from ``problem.x0``; verify; return the plan.
 
@@ -163,12 +169,16 @@ def solve(
         maxiter: iteration limit.
         warm_started: recorded in the report.
         t_start: ``time.perf_counter()`` when the request started (defaults to now).
+        until_feasible: a preview (the dashboard's live re-planning): stop at the first
+            iterate that keeps every sampled constraint (within ``PREVIEW_TOL``) instead of
+            going on to shorten the path; the checks below are the same.
     Raises:
         InfeasiblePlanError: no plan meets the constraints (see module docstring).
         CancelledError: the progress callback asked to stop.
     """
     t0 = time.perf_counter() if t_start is None else t_start
     it = [0]
+    stopped = [False]
 
     def cb(xk: NDArray) -> None:
         it[0] += 1
@@ -179,6 +189,14 @@ def solve(
             )
             if go is False:
                 raise CancelledError("solve cancelled")
+        if until_feasible:
+            ev = problem.evaluate(xk)
+            worst = _violation(ev.eq, ev.ineq)
+            if ev.limits is not None and len(ev.limits):
+                worst = max(worst, float(-ev.limits.min()))
+            if worst <= PREVIEW_TOL:
+                stopped[0] = True
+                raise StopIteration  # SLSQP returns xk
 
     def fun(x: NDArray) -> float:
         return problem.evaluate(x).objective
@@ -203,6 +221,7 @@ def solve(
     x = np.asarray(problem.x0, dtype=float)
     nit = nfev = njev = 0
     for _ in range(MAX_ROUNDS):
+        stopped[0] = False
         res = minimize(
             fun,
             x,
@@ -229,9 +248,9 @@ def solve(
     traj = problem.trajectory(x)
     elapsed = time.perf_counter() - t0
     report = SolverReport(
-        bool(res.success),
+        bool(res.success) or stopped[0],
         int(res.status),
-        str(res.message),
+        PREVIEW_MESSAGE if stopped[0] else str(res.message),
         nit,
         nfev,
         njev,
