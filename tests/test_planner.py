@@ -182,6 +182,38 @@ def test_warm_start_resolves_a_nearby_target(model, paper_plans):
     assert res.report.iterations <= base.report.iterations + 5
 
 
+def test_a_run_that_leaves_the_constraints_returns_its_best_feasible_iterate(
+    model, paper_plans, monkeypatch
+):
+    """SLSQP can pass a feasible iterate and end, at its iteration limit, off the constraints
+    (seen with C2 after a small move): the plan is the shortest feasible iterate, not "no
+    plan". Here SLSQP is replaced by a stand-in that visits the paper's C1 optimum and then
+    returns a point far off the target."""
+    import importlib
+
+    from scipy.optimize import OptimizeResult
+
+    solve_mod = importlib.import_module("dmc.planner.solve")  # the module, not the function
+
+    good = paper_plans["C1"]
+
+    def stand_in(fun, x0, callback=None, **kw):
+        callback(good.x.copy())  # an iterate that keeps every constraint
+        bad = good.x * 0.5  # stops halfway: the end effector far from the grasp point
+        callback(bad)
+        return OptimizeResult(
+            x=bad, nit=2, nfev=2, njev=2, status=9, success=False,
+            message="Iteration limit reached",
+        )  # fmt: skip
+
+    monkeypatch.setattr(solve_mod, "minimize", stand_in)
+    prob = build_problem(model, good.scenario)
+    res = solve_mod.solve(prob)
+    np.testing.assert_array_equal(res.x, good.x)
+    assert solve_mod.FALLBACK_MESSAGE in res.report.message
+    assert np.linalg.norm(res.trajectory.ee_pos[-1] - np.array(good.scenario.target)) < 1e-3
+
+
 def test_unreachable_target(model):
     with pytest.raises(InfeasiblePlanError, match="out of reach") as exc:
         plan(model, PAPER_SCENARIO.with_(target=(5.0, -5.0, 5.0)))

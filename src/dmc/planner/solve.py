@@ -13,7 +13,9 @@ The clearance is constrained at the samples for the pairs that come near (``scre
 when the dense check finds a pair that was screened out, or a dip between samples, the solve
 adds the pair (or raises the margin at the samples by the dip) and continues from where it was,
 up to ``MAX_ROUNDS`` times; a run that failed at its own samples (``UNCONVERGED``) is not
-re-run. ``plan`` and ``solve`` run BLAS on one thread (``one_blas_thread``).
+re-run. A run whose last iterate fails the checks returns instead the shortest earlier
+iterate that kept every sampled row, if that one passes them. ``plan`` and ``solve`` run
+BLAS on one thread (``one_blas_thread``).
 """
 
 from __future__ import annotations
@@ -64,6 +66,11 @@ MAX_ROUNDS = 4  # SLSQP runs: the first, and re-runs after the dense check adds 
 #: tolerances above (the rows carry JOINT_MARGIN, INNER and the clearance pad besides)
 PREVIEW_TOL = 1e-4
 PREVIEW_MESSAGE = "stopped at the first feasible iterate (a preview: not yet the shortest path)"
+#: a run whose last iterate fails the checks while an earlier one kept every sampled row
+#: (within PREVIEW_TOL) returns the shortest such earlier iterate, if it passes them: SLSQP
+#: can leave the constraints on its way down a flat valley and end off them at its iteration
+#: limit (seen: a C2 preview was feasible at its 2nd iteration and 3e-3 off at its 10th)
+FALLBACK_MESSAGE = "returned the shortest earlier iterate that kept every constraint"
 
 
 _F = TypeVar("_F", bound=Callable)
@@ -152,6 +159,15 @@ def _violation(eq: NDArray, ineq: NDArray) -> float:
     return float(max(np.max(np.abs(eq)), -min(0.0, float(np.min(ineq)))))
 
 
+def _sampled_violation(ev) -> float:
+    """The largest violation at the samples of the rows SLSQP sees and of the limit rows
+    screened out of them (``Evaluation.limits``)."""
+    worst = _violation(ev.eq, ev.ineq)
+    if ev.limits is not None and len(ev.limits):
+        worst = max(worst, float(-ev.limits.min()))
+    return worst
+
+
 @one_blas_thread
 def solve(
     problem: Problem,
@@ -180,21 +196,21 @@ def solve(
     it = [0]
     stopped = [False]
 
+    best: list = [None, np.inf]  # the shortest iterate of this run that kept every row
+
     def cb(xk: NDArray) -> None:
         it[0] += 1
+        ev = problem.evaluate(xk)
         if progress is not None:
-            ev = problem.evaluate(xk)
             go = progress(
                 Progress(it[0], ev.objective, _violation(ev.eq, ev.ineq), time.perf_counter() - t0)
             )
             if go is False:
                 raise CancelledError("solve cancelled")
-        if until_feasible:
-            ev = problem.evaluate(xk)
-            worst = _violation(ev.eq, ev.ineq)
-            if ev.limits is not None and len(ev.limits):
-                worst = max(worst, float(-ev.limits.min()))
-            if worst <= PREVIEW_TOL:
+        if _sampled_violation(ev) <= PREVIEW_TOL:
+            if ev.objective < best[1]:
+                best[:] = [np.array(xk, dtype=float), ev.objective]
+            if until_feasible:
                 stopped[0] = True
                 raise StopIteration  # SLSQP returns xk
 
@@ -222,6 +238,7 @@ def solve(
     nit = nfev = njev = 0
     for _ in range(MAX_ROUNDS):
         stopped[0] = False
+        best[:] = [None, np.inf]
         res = minimize(
             fun,
             x,
@@ -244,17 +261,40 @@ def solve(
             break  # the run failed at its own samples: more pairs or margin would not help
         if not _refine(problem, x, dense):
             break
+    message = PREVIEW_MESSAGE if stopped[0] else str(res.message)
+    counts = (nit, nfev, njev)
+    try:
+        return _checked(problem, x, dense, res, message, counts, t0, warm_started, stopped[0])
+    except InfeasiblePlanError:
+        earlier = best[0]
+        if earlier is None or np.array_equal(earlier, x):
+            raise
+    # SLSQP left the constraints on its way down and ended off them: the earlier iterate
+    message = f"{str(res.message).strip()}; {FALLBACK_MESSAGE}"
+    dense = dense_clearance(problem, earlier)
+    return _checked(problem, earlier, dense, res, message, counts, t0, warm_started, False)
+
+
+def _checked(
+    problem: Problem,
+    x: NDArray,
+    dense: Clearance,
+    res,
+    message: str,
+    counts: tuple[int, int, int],
+    t0: float,
+    warm_started: bool,
+    stopped: bool,
+) -> PlanResult:
+    """The plan of x with its report, if it passes :func:`check_feasible` (which raises)."""
     ev = problem.evaluate(x)
     traj = problem.trajectory(x)
-    elapsed = time.perf_counter() - t0
     report = SolverReport(
-        bool(res.success) or stopped[0],
+        bool(res.success) or stopped,
         int(res.status),
-        PREVIEW_MESSAGE if stopped[0] else str(res.message),
-        nit,
-        nfev,
-        njev,
-        elapsed,
+        message,
+        *counts,
+        time.perf_counter() - t0,
         ev.objective,
         _violation(ev.eq, ev.ineq),
         warm_started,
