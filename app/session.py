@@ -72,7 +72,8 @@ class Session:
         self._live_ids: set[int] = set()  # live re-plans (gizmo drag) whose plan may still show
         self._shown_id = 0  # request id of the plan on screen
         self._last_live = 0.0
-        self._dragging = False  # the grasp point's gizmo is being dragged (live re-planning)
+        self._drag_seen = -1e9  # [s] monotonic time of the last drag update of the gizmo
+        self._live_x: list | None = None  # the last live preview's iterate, if not shown
         self.compare_rows: dict | None = None
         self.t = 0.0
         self.closed = False
@@ -186,7 +187,7 @@ class Session:
             return
         s = self.scenario.with_(target=tuple(float(v) for v in pos))
         now = time.perf_counter()
-        self._dragging = event.phase != "end"
+        self._drag_seen = time.monotonic() if event.phase != "end" else -1e9
         if event.phase != "end":
             if now - self._last_live >= LIVE_PERIOD_S:
                 self._last_live = now
@@ -313,6 +314,10 @@ class Session:
             and self.result["scenario"]["match_orientation"] == s.match_orientation
         ):  # a warm start is for a small change: not for another tumble or capture rule
             warm = self.result["x"]
+            if live and self._live_x is not None:
+                warm = self._live_x  # the last preview's iterate, if it was not shown
+        if not live:
+            self._live_x = None
         extra = dict(self.robot or {}, live=True) if live else self.robot
         with self._lock:
             self.scenario = s
@@ -390,6 +395,7 @@ class Session:
             self._live_ids.difference_update({i for i in self._live_ids if i < rid})
         if kind == "done" and rid is not None:
             self._shown_id = rid
+            self._live_x = None
         if kind == "figures":
             self._set_figures(msg["figures"])
             return
@@ -408,6 +414,16 @@ class Session:
             self._show_plan(msg, from_input=True)
         elif kind == "compared":
             self._show_compare(msg["rows"])
+        elif kind in ("infeasible", "invalid", "error") and rid in self._live_ids:
+            # a preview of a drag that found no plan in its few iterations: no alarm, the last
+            # plan stays and the full solve on release has the last word; the next preview
+            # goes on from where this one stopped (nearer the hand than the plan on screen)
+            if msg.get("x") is not None:
+                self._live_x = msg["x"]
+            self.ui.status.content = (
+                "**Live preview:** no plan here within a preview's iterations; the last plan "
+                "stays on screen, and the grasp point is solved in full when you let go."
+            )
         elif kind in ("infeasible", "invalid", "error"):
             reason = msg["message"]
             self.stale_reason = reason
@@ -523,7 +539,8 @@ class Session:
         not while the grasp point is dragged, when the charts wait for the released plan and
         the browser's time goes to the live plans)."""
         now = time.monotonic()
-        if not force and (now - self._last_cursor < 0.5 or self._dragging):
+        dragging = now - self._drag_seen < 1.0  # (a lost "end" event frees them after 1 s)
+        if not force and (now - self._last_cursor < 0.5 or dragging):
             return
         self._last_cursor = now
         for key, h in self.ui.plots.items():

@@ -147,6 +147,8 @@ def answer(msg: Message, send: Callable[[Message], None], wanted: Callable[[], b
                 "constraint": e.constraint,
                 "violation": e.violation,
                 "message": str(e),
+                # a live preview's last iterate: the next preview starts from it
+                "x": e.x.tolist() if e.x is not None and msg.get("live") else None,
             }
         )
     except InputError as e:

@@ -83,6 +83,28 @@ def test_dead_worker_is_replaced_and_owner_told(worker):
     assert inbox.wait({"done"})["id"] == rid
 
 
+def test_a_live_preview_that_fails_hands_back_its_last_iterate():
+    """A live preview (dragged gizmo) that finds no plan returns the solver's last iterate, so
+    that the next preview goes on from it rather than from the plan on screen; a full solve's
+    refusal does not carry one (its starts were the planner's own)."""
+    from app.worker import answer
+
+    from dmc import ChaserModel, plan
+
+    base = plan(ChaserModel.from_urdf(), PAPER_SCENARIO.with_(case="C1"))
+    low = PAPER_SCENARIO.with_(case="C1", tau_max=1e-4).to_dict()  # no plan can meet it
+    for live in (True, False):
+        out: list = []
+        req = {"type": "solve", "id": 7, "scenario": low, "warm": base.x.tolist(), "live": live}
+        answer(req, out.append, lambda: True)
+        (refusal,) = [m for m in out if m["type"] == "infeasible"]
+        assert refusal["constraint"] == "wheel_torque"
+        if live:
+            assert len(refusal["x"]) == len(base.x)
+        else:
+            assert refusal["x"] is None
+
+
 def test_debouncer_coalesces_bursts():
     calls = []
     d = Debouncer(0.1, lambda: calls.append(time.monotonic()))

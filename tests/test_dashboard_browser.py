@@ -334,6 +334,41 @@ def test_dragging_the_gizmo_replans_live(browser, dash):
     page.close()
 
 
+def test_a_drag_through_a_refused_point_stays_quiet(browser, dash):
+    """Previews refused mid-drag (the hand passes inside the chaser's body) raise no alarm: the
+    status says so, no "No feasible plan" notification, the last plan stays; back outside,
+    the drag re-plans again and the release is solved."""
+    from types import SimpleNamespace
+
+    from dmc import PAPER_SCENARIO
+
+    page, session = _open(browser, dash)
+    n = session.plans_shown
+    session.apply_scenario(PAPER_SCENARIO.with_(case="C1"))
+    assert session.wait_for_plan(n + 1, timeout=60)
+    time.sleep(1.0)
+    kept = session.result
+
+    def drag(pos, phase="update"):
+        session._on_gizmo(SimpleNamespace(target=SimpleNamespace(position=pos), phase=phase))
+
+    for _ in range(3):  # inside the base: refused before solving
+        session._last_live = 0.0
+        drag((0.3, -0.5, 0.9))
+        time.sleep(0.4)
+    _wait(lambda: "Live preview" in session.ui.status.content, what="the quiet status")
+    assert session.result is kept
+    assert page.get_by_text("No feasible plan").count() == 0
+    n1 = session.plans_shown
+    end = (1.81, -1.8, 1.7)
+    session._last_live = 0.0
+    drag(end)
+    drag(end, "end")
+    _wait(lambda: session.result["scenario"]["target"] == list(end), timeout=60, what="release")
+    assert session.plans_shown > n1
+    page.close()
+
+
 def test_clearance_chart_and_links_tinted_on_contact(browser, dash, tmp_path):
     """The opening plan keeps the clearance (no tint, clearance chart above the margin line);
     a shape-blind plan of the paper's scenario (uploaded) sinks link 4 into the base: it is

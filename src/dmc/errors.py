@@ -52,12 +52,22 @@ class InfeasiblePlanError(PlanningError):
             ``"orientation"`` (gripper axis at capture, deg) or ``"convergence"``.
         violation: by how much, in the constraint's SI unit (m, m/s, rad, N m).
         report: the solver report of the best attempt (or ``None`` if decided before solving).
+        x: the solver's last iterate (its scaled control points), or ``None``: a start for a
+            next attempt at a nearby request (the dashboard's live re-planning uses it).
     """
 
-    def __init__(self, constraint: str, violation: float, message: str, report: Any = None):
+    def __init__(
+        self,
+        constraint: str,
+        violation: float,
+        message: str,
+        report: Any = None,
+        x: Any = None,
+    ):
         super().__init__(message, report)
         self.constraint = constraint
         self.violation = float(violation)
+        self.x = x
 
 
 class CancelledError(DmcError):

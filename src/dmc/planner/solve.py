@@ -300,7 +300,11 @@ def _checked(
         warm_started,
     )
     metrics = plan_metrics(problem.model, problem.scenario, traj, dense)
-    check_feasible(problem, traj, metrics, report)
+    try:
+        check_feasible(problem, traj, metrics, report)
+    except InfeasiblePlanError as exc:
+        exc.x = np.array(x, dtype=float)
+        raise
     return PlanResult(problem.scenario, traj, metrics, report, x, problem.pivots, problem.x0)
 
 
@@ -478,6 +482,7 @@ def plan(
         first.violation,
         f"{first} (starts tried: {', '.join(tried)})",
         first.report,
+        first.x,
     )
 
 
