@@ -444,13 +444,17 @@ class Session:
         traj = Trajectory.from_table(np.asarray(msg["table"]))
         ghost = Trajectory.from_table(np.asarray(msg["ghost"])) if "ghost" in msg else None
         s = Scenario.from_dict(msg["scenario"])
+        # a live preview (gizmo dragged) is shown at the grasp, t_f, and holds still there
+        # while the drag goes on (``_playback_loop``): each new preview would restart the
+        # animation anyway, and software WebGL animating took 1.6 of the 2 cores here
+        t_show = float(traj.t[-1]) if msg.get("id") in self._live_ids else 0.0
         with self._lock:
             self.result, self.traj, self.stale_reason = msg, traj, None
-            self.t = 0.0
+            self.t = t_show
         self._quiet += 1
         try:
             self.ui.time.max = s.t_f
-            self.ui.time.value = 0.0
+            self.ui.time.value = round(t_show, 1)
         finally:
             self._quiet -= 1
         self.scene.set_target_body(s.target_body)
@@ -461,6 +465,8 @@ class Session:
             msg.get("body_clearance"),
             s.clearance,
         )
+        if t_show:
+            self.scene.show_frame(t_show)
         if from_input and self.last_input_at is not None:
             self.latencies.append(time.perf_counter() - self.last_input_at)
         self._set_figures(msg.get("figures", {}))
@@ -539,14 +545,18 @@ class Session:
         not while the grasp point is dragged, when the charts wait for the released plan and
         the browser's time goes to the live plans)."""
         now = time.monotonic()
-        dragging = now - self._drag_seen < 1.0  # (a lost "end" event frees them after 1 s)
-        if not force and (now - self._last_cursor < 0.5 or dragging):
+        if not force and (now - self._last_cursor < 0.5 or self._dragging(now)):
             return
         self._last_cursor = now
         for key, h in self.ui.plots.items():
             if self._figs[key].fig.get("data"):
                 h.figure = self._figs[key].with_cursor(self.t)  # type: ignore[assignment]
         self._on_presentation(lambda p: p.refresh())
+
+    def _dragging(self, now: float) -> bool:
+        """Whether the grasp point's gizmo is being dragged (a lost "end" event counts as
+        one 1 s after the last update)."""
+        return now - self._drag_seen < 1.0
 
     def _playback_loop(self) -> None:
         last = time.monotonic()
@@ -555,7 +565,7 @@ class Session:
             now = time.monotonic()
             dt, last = now - last, now
             traj = self.traj
-            if traj is None or not self.ui.playing.value:
+            if traj is None or not self.ui.playing.value or self._dragging(now):
                 continue
             speed = float(str(self.ui.speed.value).lstrip("×"))
             t = self.t + dt * speed

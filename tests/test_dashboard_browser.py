@@ -325,12 +325,15 @@ def test_dragging_the_gizmo_replans_live(browser, dash):
     assert during >= 2, during  # plans arrived while dragging
     assert 1.8 < shown[0] <= x and shown[1:] == [-1.82, 1.71]
     assert float(session.ui.inputs["tx"].value) == pytest.approx(x, abs=0.01)  # follows the hand
+    # while the hand moves, the preview holds still at the grasp (no animation to re-render)
+    assert session.t == pytest.approx(float(session.traj.t[-1]))
     session._on_gizmo(SimpleNamespace(target=SimpleNamespace(position=pos), phase="end"))
     _wait(
         lambda: session.result["scenario"]["target"] == list(pos), timeout=60,
         what="the plan at the release point",
     )  # fmt: skip
     _wait(lambda: session._figs["torque"].fig.get("data"), what="its charts")
+    _wait(lambda: 0.0 < session.t < float(session.traj.t[-1]), what="the playback resumed")
     page.close()
 
 
