@@ -34,7 +34,7 @@ from dmc.capture import ANG_RATE_TOL, AXIS_TOL_DEG
 from dmc.collision import Clearance, dense_least_clearance
 from dmc.errors import CancelledError, InfeasiblePlanError
 from dmc.metrics import Metrics, plan_metrics
-from dmc.planner.problem import Problem
+from dmc.planner.problem import Evaluation, Problem
 from dmc.planner.scenario import Scenario
 from dmc.planner.screening import limit_thresholds, screen_items, screen_limits
 from dmc.trajectory import Trajectory
@@ -159,7 +159,7 @@ def _violation(eq: NDArray, ineq: NDArray) -> float:
     return float(max(np.max(np.abs(eq)), -min(0.0, float(np.min(ineq)))))
 
 
-def _sampled_violation(ev) -> float:
+def _sampled_violation(ev: Evaluation) -> float:
     """The largest violation at the samples of the rows SLSQP sees and of the limit rows
     screened out of them (``Evaluation.limits``)."""
     worst = _violation(ev.eq, ev.ineq)
@@ -265,14 +265,20 @@ def solve(
     counts = (nit, nfev, njev)
     try:
         return _checked(problem, x, dense, res, message, counts, t0, warm_started, stopped[0])
-    except InfeasiblePlanError:
+    except InfeasiblePlanError as exc:
         earlier = best[0]
         if earlier is None or np.array_equal(earlier, x):
             raise
+        last_error = exc
     # SLSQP left the constraints on its way down and ended off them: the earlier iterate
     message = f"{str(res.message).strip()}; {FALLBACK_MESSAGE}"
-    dense = dense_clearance(problem, earlier)
-    return _checked(problem, earlier, dense, res, message, counts, t0, warm_started, False)
+    try:
+        return _checked(
+            problem, earlier, dense_clearance(problem, earlier), res, message, counts, t0,
+            warm_started, False,
+        )  # fmt: skip
+    except InfeasiblePlanError:
+        raise last_error from None  # what the last iterate breaks (and it, to go on from)
 
 
 def _checked(
