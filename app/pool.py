@@ -4,7 +4,9 @@ Each tab talks to the pool through a :class:`PoolChannel` (``submit``, ``cancel`
 The pool holds at most one waiting request per tab, the tab's newest: a newer request replaces
 the waiting one (answered ``cancelled``, stale) and stops the tab's running solve (its progress
 callback sees that it is no longer wanted). Idle processes take the waiting requests of the
-tabs in turn (round robin), so one tab's burst of requests cannot starve another's. A process
+tabs in turn (round robin), so one tab's burst of requests cannot starve another's; a tab has
+one request running at a time (a live re-plan, which does not stop the running one, waits for
+it rather than taking another process). A process
 that dies, or that does not stop within ``KILL_AFTER_S`` of being asked to, is killed and
 replaced, and the tab whose request it held is told (``restarted``). Memory is bounded by the
 pool size, whatever the number of tabs.
