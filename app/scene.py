@@ -194,8 +194,9 @@ class ChaserScene:
         v_final: np.ndarray,
         body_clearance: dict[str, list[float]] | None = None,
         margin: float = 0.05,
+        t: float = 0.0,
     ) -> None:
-        """Show a new plan: its end-effector path, the velocity arrows, and frame 0.
+        """Show a new plan: its end-effector path, the velocity arrows, and its frame at t [s].
 
         Args:
             body_clearance: least distance [m] of each body at each sample; links are tinted
@@ -253,7 +254,7 @@ class ChaserScene:
             )
             self.v_label.position = tuple(tip + v_des + [0, 0, 0.08])
             self.v_label.text = "v(t_f) ×100: green requested, pink planned"
-        self.show_frame(0.0)
+        self.show_frame(t)
 
     def set_ghost_visible(self, on: bool) -> None:
         self.show_ghost = on

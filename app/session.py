@@ -464,9 +464,8 @@ class Session:
             target_motion(s).capture_velocity(s.v_final),
             msg.get("body_clearance"),
             s.clearance,
+            t_show,
         )
-        if t_show:
-            self.scene.show_frame(t_show)
         if from_input and self.last_input_at is not None:
             self.latencies.append(time.perf_counter() - self.last_input_at)
         self._set_figures(msg.get("figures", {}))

@@ -211,31 +211,39 @@ def _frames(q, tRm, tpm, r_g0, arm, R, p):
             R[8, i, j] = tRm[i, j]
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _point_row(R, p, bd, V, k, out, o):
+    """out[o] = p[bd] + R[bd] V[k]: point k of V (n, 3), in kernel frame bd, in the base
+    frame (rows by index: views cost ~15 % in the all-pairs kernel)."""
+    for i in range(3):
+        acc = p[bd, i]
+        for j in range(3):
+            acc += R[bd, i, j] * V[k, j]
+        out[o, i] = acc
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _box_pose(R, p, bd, box_R, box_c, k, BR, Bo, o):
+    """BR[o] = R[bd] box_R[k], Bo[o] = p[bd] + R[bd] box_c[k]: box k, of kernel frame bd,
+    placed in the base frame."""
+    _point_row(R, p, bd, box_c, k, Bo, o)
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0 * R[0, 0, 0]
+            for l in range(3):
+                acc += R[bd, i, l] * box_R[k, l, j]
+            BR[o, i, j] = acc
+
+
 @njit(cache=True, nogil=True)
 def _place(R, p, shapes, A, Bc, BR, Bo):
     """Capsule end points A, Bc (C, 3) and box poses BR (K, 3, 3), Bo (K, 3) in the base frame."""
     cap_body, cap_a, cap_b, _, box_body, box_R, box_c = shapes[:7]
     for c in range(cap_body.shape[0]):
-        bd = cap_body[c]
-        for i in range(3):
-            acc_a = p[bd, i]
-            acc_b = p[bd, i]
-            for j in range(3):
-                acc_a += R[bd, i, j] * cap_a[c, j]
-                acc_b += R[bd, i, j] * cap_b[c, j]
-            A[c, i] = acc_a
-            Bc[c, i] = acc_b
+        _point_row(R, p, cap_body[c], cap_a, c, A, c)
+        _point_row(R, p, cap_body[c], cap_b, c, Bc, c)
     for k in range(box_body.shape[0]):
-        bd = box_body[k]
-        for i in range(3):
-            acc = p[bd, i]
-            for j in range(3):
-                acc += R[bd, i, j] * box_c[k, j]
-                s = 0.0 * R[0, 0, 0]
-                for l in range(3):
-                    s += R[bd, i, l] * box_R[k, l, j]
-                BR[k, i, j] = s
-            Bo[k, i] = acc
+        _box_pose(R, p, box_body[k], box_R, box_c, k, BR, Bo, k)
 
 
 @njit(cache=True, nogil=True)
@@ -459,15 +467,15 @@ def sphere_clearances(Q, items_m, items_p, tR, tp, r_g0, arm, shapes):
     k_ax = np.zeros((7, 3))
     JG = np.zeros((3, 7))
     G = np.zeros((3, 7))
-    c = np.zeros(3)
+    pts = np.zeros((3, 3))  # rows: the sphere's centre c, a capsule's end points a0, a1
+    c, a0, a1 = pts[0], pts[1], pts[2]
     x = np.zeros(3)
     nrm = np.zeros(3)
     loc = np.zeros(3)
-    a0 = np.zeros(3)
-    a1 = np.zeros(3)
     nl = np.zeros(3)
-    BRw = np.zeros((3, 3))
-    bo = np.zeros(3)
+    BRw1 = np.zeros((1, 3, 3))  # a box's pose: rotation BRw, centre bo
+    bo1 = np.zeros((1, 3))
+    BRw, bo = BRw1[0], bo1[0]
     last = -1
     for it in range(n_items):
         m = items_m[it]
@@ -481,22 +489,12 @@ def sphere_clearances(Q, items_m, items_p, tR, tp, r_g0, arm, shapes):
         n = items_p[it]
         ci = pair_i[n]
         fa = cap_body[ci]
-        for i in range(3):
-            acc = p[fa, i]
-            for j in range(3):
-                acc += R[fa, i, j] * cap_a[ci, j]
-            c[i] = acc
+        _point_row(R, p, fa, cap_a, ci, pts, 0)
         cj = pair_j[n]
         if pair_kind[n] == 0:  # sphere - capsule (point - segment)
             fb = cap_body[cj]
-            for i in range(3):
-                acc0 = p[fb, i]
-                acc1 = p[fb, i]
-                for j in range(3):
-                    acc0 += R[fb, i, j] * cap_a[cj, j]
-                    acc1 += R[fb, i, j] * cap_b[cj, j]
-                a0[i] = acc0
-                a1[i] = acc1
+            _point_row(R, p, fb, cap_a, cj, pts, 1)
+            _point_row(R, p, fb, cap_b, cj, pts, 2)
             dd = a1 - a0
             L2 = dd[0] * dd[0] + dd[1] * dd[1] + dd[2] * dd[2]
             t = 0.0
@@ -512,15 +510,7 @@ def sphere_clearances(Q, items_m, items_p, tR, tp, r_g0, arm, shapes):
             D[it] = dist - cap_r[ci] - cap_r[cj]
         else:  # sphere - box
             fb = box_body[cj]
-            for i in range(3):
-                acc = p[fb, i]
-                for j in range(3):
-                    acc += R[fb, i, j] * box_c[cj, j]
-                    s = 0.0
-                    for l in range(3):
-                        s += R[fb, i, l] * box_R[cj, l, j]
-                    BRw[i, j] = s
-                bo[i] = acc
+            _box_pose(R, p, fb, box_R, box_c, cj, BRw1, bo1, 0)
             for r in range(3):
                 acc = 0.0
                 for l in range(3):
