@@ -319,6 +319,8 @@ class Session:
         if not live:
             self._live_x = None
         extra = dict(self.robot or {}, live=True) if live else self.robot
+        # under the lock until the status is written: the answer (a grasp point refused
+        # before solving comes back in milliseconds) is handled after it, never overwritten
         with self._lock:
             self.scenario = s
             self.solving_id = self.worker.submit(
@@ -328,13 +330,13 @@ class Session:
                 self._live_ids.add(self.solving_id)
             else:
                 self._live_ids.clear()
-        self.events.append(
-            (time.perf_counter(), "submit", dict(s.to_dict(), warm=warm is not None))
-        )
-        self.ui.status.content = f"**Solving {s.case}...**"
-        self.ui.progress.visible = True
-        self.ui.progress.value = 5.0
-        self.ui.cancel_btn.disabled = False
+            self.events.append(
+                (time.perf_counter(), "submit", dict(s.to_dict(), warm=warm is not None))
+            )
+            self.ui.status.content = f"**Solving {s.case}...**"
+            self.ui.progress.visible = True
+            self.ui.progress.value = 5.0
+            self.ui.cancel_btn.disabled = False
 
     def cancel(self) -> None:
         self.worker.cancel()
@@ -351,7 +353,7 @@ class Session:
         self.ui.compare_md.content = "Solving C1, C2 and C3..."
         with self._lock:
             self.solving_id = self.worker.submit("compare", s.to_dict(), None, self.robot)
-        self.ui.cancel_btn.disabled = False
+            self.ui.cancel_btn.disabled = False
 
     def _kept_text(self) -> str:
         return "The last good plan stays on screen." if self.result is not None else ""

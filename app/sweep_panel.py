@@ -97,7 +97,7 @@ class SweepPanel:
         self.records: dict[int, dict] = {}
         self._todo: list[list[int]] = []
         self._rid: int | None = None
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()
         self.channel = session.dash.pool.channel(self._on_message)
 
     def make_spec(self) -> SweepSpec:
@@ -137,14 +137,17 @@ class SweepPanel:
                 return
             rows = self._todo.pop(0)
             spec = self.spec
-        self._rid = self.channel.submit(
-            "sweep",
-            {"spec": spec.to_dict(), "digest": spec.digest, "rows": rows},
-            extra=self.session.robot,
-        )
+            # the id is set before the answer can be read (it comes on another thread)
+            self._rid = self.channel.submit(
+                "sweep",
+                {"spec": spec.to_dict(), "digest": spec.digest, "rows": rows},
+                extra=self.session.robot,
+            )
 
     def _on_message(self, msg: dict[str, Any]) -> None:
-        if self.session.closed or msg.get("id") != self._rid:
+        with self._lock:
+            stale = msg.get("id") != self._rid
+        if self.session.closed or stale:
             return
         if msg["type"] == "sweep_rows":
             with self._lock:

@@ -372,6 +372,46 @@ def test_a_drag_through_a_refused_point_stays_quiet(browser, dash):
     page.close()
 
 
+def test_an_answer_faster_than_its_submit_is_not_overwritten(browser, dash):
+    """A grasp point refused before solving is answered within milliseconds, on the solver
+    process's reader thread, while the submitting thread is still writing "Solving...": the
+    answer must land after that write (CI saw the status stuck at "Solving C1..." when it
+    landed before). The gap is widened on purpose: the submit's log entry takes 0.3 s."""
+    import threading
+
+    page, session = _open(browser, dash)
+    real, log = session.worker, session.events
+    answered = threading.Event()
+
+    class Instant:  # answers each request at once, from its own thread, like a refusal
+        def __init__(self):
+            self.rid = 10_000
+
+        def submit(self, *args, **kwargs):
+            self.rid += 1
+            msg = {"type": "invalid", "id": self.rid, "message": "inside the chaser's body"}
+            threading.Thread(target=lambda: (session._on_worker(msg), answered.set())).start()
+            return self.rid
+
+        def __getattr__(self, name):
+            return getattr(real, name)
+
+    class SlowLog(list):
+        def append(self, item):
+            if item[1] == "submit":
+                time.sleep(0.3)
+            super().append(item)
+
+    session.worker, session.events = Instant(), SlowLog(log)
+    try:
+        session._submit(session.scenario.with_(target=(0.3, -0.5, 0.9)), live=True)
+        assert answered.wait(10)
+        assert "Live preview" in session.ui.status.content, session.ui.status.content
+    finally:
+        session.worker, session.events = real, log
+    page.close()
+
+
 def test_clearance_chart_and_links_tinted_on_contact(browser, dash, tmp_path):
     """The opening plan keeps the clearance (no tint, clearance chart above the margin line);
     a shape-blind plan of the paper's scenario (uploaded) sinks link 4 into the base: it is
