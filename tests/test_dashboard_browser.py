@@ -261,6 +261,12 @@ def test_presentation_layout_on_a_projector_and_the_tour_keys(browser, dash):
     page.get_by_text("Step 1 of 6").first.wait_for(timeout=30_000)
     _wait(lambda: session.result["scenario"]["case"] == "C1", what="the tour's C1 plan")
     _wait(lambda: session.presentation.chart == "joint_rates", what="the tour's chart")
+    # paused at once: a step lasts t_f / TOUR_SPEED + 1 = 6 s, which the layout checks below
+    # can outlast on a loaded machine (the tour then moved on to step 2 by itself)
+    page.keyboard.press("Space")
+    _wait(lambda: session.tour.paused, what="the pause")
+    assert session.tour.index == 0
+    assert not session.ui.playing.value
     assert session.ui.present.value and not session.scene.gizmo.visible
     time.sleep(2)
     m = _presentation_metrics(page)
@@ -272,9 +278,7 @@ def test_presentation_layout_on_a_projector_and_the_tour_keys(browser, dash):
     _shot(page, "06_presentation")
     # the control panel is behind one button: its inputs are not on screen
     assert not page.get_by_text("grasp z").first.is_visible()
-    page.keyboard.press("Space")  # pause
-    _wait(lambda: session.tour.paused, what="the pause")
-    assert not session.ui.playing.value
+    assert session.tour.index == 0 and session.tour.paused  # still there
     page.keyboard.press("ArrowRight")  # next step: C2 and the torque chart
     page.get_by_text("Step 2 of 6").first.wait_for(timeout=30_000)
     _wait(lambda: session.result["scenario"]["case"] == "C2", timeout=90, what="C2 plan")
