@@ -14,6 +14,7 @@ rest of the target, and every other link keeps it from the whole target (see doc
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from dataclasses import dataclass
@@ -46,14 +47,15 @@ class TargetBody:
     primitives: tuple[Primitive, ...]
     fixture: tuple[str, ...]
 
-    def _key(self) -> str:
+    @functools.cached_property
+    def _key(self) -> str:  # once per body: the planner's caches hash it on every request
         return json.dumps(self.to_list(), sort_keys=True)
 
     def __eq__(self, other: object) -> bool:  # by value: two scenarios with the same body agree
-        return isinstance(other, TargetBody) and self._key() == other._key()
+        return isinstance(other, TargetBody) and self._key == other._key
 
     def __hash__(self) -> int:
-        return hash(self._key())
+        return hash(self._key)
 
     def is_fixture(self, p: Primitive) -> bool:
         return p.name in self.fixture
