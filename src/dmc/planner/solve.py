@@ -5,7 +5,7 @@ final position within 1 mm (eq. 5), final velocity within 1e-4 m/s (eq. 6; relat
 target's grasp point), with ``match_orientation`` the gripper's axis within 0.5 deg of the
 fixture's and its angular velocity within 1e-4 rad/s of the target's, joints inside their
 limits (eq. 7), |τ_r| <= τ_max (eq. 8), joint and wheel speeds within the URDF's limits, and,
-on a grid ten times denser than the output samples, the clearance between every pair of
+on a grid ten times denser than the optimizer's samples, the clearance between every pair of
 bodies (within 0.5 mm). Otherwise :class:`InfeasiblePlanError` says which constraint failed and
 by how much, and carries the solver report.
 
@@ -50,7 +50,7 @@ JOINT_TOL = 1e-6  # [rad] eq. (7)
 FTOL = 1e-4
 RATE_RTOL = 1e-6  # relative slack on the speed limits
 CLEARANCE_TOL = 5e-4  # [m] the dense check may find the clearance short by this much
-DENSE = 10  # the dense check's samples per output interval (C2-C4: 5 per optimizer step)
+DENSE = 10  # the dense check's samples per optimizer interval
 #: SLSQP iterations a warm start gets before the default guess is tried. SLSQP starts each run
 #: with an identity Hessian, so even a small move costs C2 a new descent of its flat valley:
 #: re-solves after a move of up to 2 cm took 46-85 iterations (paper scenario), and a leash
@@ -315,10 +315,8 @@ def _checked(
 
 
 def dense_clearance(problem: Problem, x: NDArray) -> Clearance:
-    """The least clearance of x's motion on a grid DENSE times finer than the output samples
-    (the angles of C2-C4 from their own RK4 on that grid: steps 5x shorter than the
-    optimizer's)."""
-    t = np.linspace(0.0, problem.scenario.t_f, DENSE * (len(problem.t) - 1) + 1)
+    """The least clearance of x's motion on a grid DENSE times finer than the optimizer's."""
+    t = np.linspace(0.0, problem.scenario.t_f, DENSE * (len(problem.t_opt) - 1) + 1)
     R_t, p_t = problem.target_poses(t)
     return dense_least_clearance(
         problem.collision, problem.model, t, problem.q_opt(x, t), R_t, p_t, problem.r_g0, DENSE
