@@ -115,26 +115,47 @@ def test_similar_path_lengths_near_the_straight_line(model):
     assert min(paths) > straight * (1 - 1e-3)
 
 
+def _reference_rollout(model, res, substeps: int):
+    """The plain-Python RK4 of dmc.rollout (section 4.1) for a plan's wheel-rate profile, with
+    ``substeps`` steps per output interval, at the output samples."""
+    prob = build_problem(model, res.scenario)
+    (u_fn,) = prob.rate_functions(res.x)
+    t = res.trajectory.t
+    fine = np.linspace(t[0], t[-1], (len(t) - 1) * substeps + 1)
+    ref = rollout_wheel_rates(
+        model,
+        fine,
+        np.array(res.scenario.q0_arm),
+        np.zeros(3),
+        u_fn,
+        "basic" if res.scenario.case == "C3" else "pinv",
+        None,
+        res.pivots,
+    )
+    return ref.q_arm[::substeps], ref.ee_pos[::substeps]
+
+
 def test_compiled_rollout_matches_section_4_1_reference(paper_plans, model):
     """The planner's trajectory equals the plain-Python RK4 of dmc.rollout for the same
-    wheel-rate profile."""
+    wheel-rate profile (the same 10 steps per output interval)."""
     for case in ("C2", "C3"):
         res = paper_plans[case]
-        prob = build_problem(model, res.scenario)
-        (u_fn,) = prob.rate_functions(res.x)
-        inverse = "basic" if case == "C3" else "pinv"
-        ref = rollout_wheel_rates(
-            model,
-            res.trajectory.t,
-            np.array(res.scenario.q0_arm),
-            np.zeros(3),
-            u_fn,
-            inverse,
-            None,
-            res.pivots,
-        )
-        np.testing.assert_allclose(res.trajectory.q_arm, ref.q_arm, atol=1e-12)
-        np.testing.assert_allclose(res.trajectory.ee_pos, ref.ee_pos, atol=1e-12)
+        q, ee = _reference_rollout(model, res, 10)
+        np.testing.assert_allclose(res.trajectory.q_arm, q, atol=1e-12)
+        np.testing.assert_allclose(res.trajectory.ee_pos, ee, atol=1e-12)
+
+
+def test_the_exported_motion_is_converged(paper_plans, model):
+    """The trajectory a plan exports is the motion eq. (3) gives its wheel rates, not an
+    artefact of the integration: a 4x finer independent RK4 agrees to 1e-5 rad and 0.01 mm,
+    and the grasp point is reached within the tolerance in that motion too. (The optimizer's
+    own grid is coarser: on the paper's C2 its 100 steps are 2e-3 rad off, 0.5 mm at t_f.)"""
+    for case in ("C2", "C3"):
+        res = paper_plans[case]
+        q, ee = _reference_rollout(model, res, 40)
+        assert np.abs(res.trajectory.q_arm - q).max() < 1e-5
+        assert np.linalg.norm(res.trajectory.ee_pos - ee, axis=1).max() < 1e-5
+        assert np.linalg.norm(ee[-1] - np.asarray(res.scenario.target)) < 1e-3
 
 
 @pytest.mark.parametrize("case", ("C1", "C2", "C3", "C4"))
@@ -274,3 +295,32 @@ def test_an_infeasible_answer_says_which_starts_were_tried(model):
         match="starts tried: the case's initial guess, the joint path of the flyable C1 plan",
     ):
         plan(model, s)
+
+
+def test_c3_through_a_singular_configuration_is_refused(variant_models):
+    """On the short tilted arm, C3's three joints reach the grasp point only across a
+    configuration where their columns of H̃_bm are singular: the optimizer's RK4 (100 steps)
+    steps over it, but the motion eq. (3) gives those wheel rates turns the joints without
+    bound there (an independent RK4 of the planner's last iterate at 8000 steps shows it).
+    The planner says so instead of returning that plan; C4, one of the cases it points to,
+    plans the same request."""
+    from dmc.chaser_variants import VARIANTS, variant_scenario
+
+    v = next(v for v in VARIANTS if v.name == "short_arm_tilted")
+    m = variant_models[v.name]
+    s = variant_scenario(m, v.q0_deg)
+    with pytest.raises(InfeasiblePlanError) as info:
+        plan(m, s.with_(case="C3"))
+    exc = info.value
+    assert exc.constraint == "singularity" and "use C1, C2 or C4" in str(exc)
+    prob = build_problem(m, s.with_(case="C3"))
+    (u_fn,) = prob.rate_functions(exc.x)
+    t = np.linspace(0.0, s.t_f, 8001)
+    ref = rollout_wheel_rates(
+        m, t, np.array(s.q0_arm), np.zeros(3), u_fn, "basic", None, prob.pivots
+    )
+    det = np.linalg.det(dmc_kinematics(m, ref.q_arm).Ht_bm[:, :, list(prob.pivots)])
+    assert np.any(np.sign(det[1:]) != np.sign(det[0]))  # it passes the singular configuration
+    assert np.abs(ref.dq_arm).max() > m.dq_max[m.arm].max()  # and over the speed limit there
+    assert np.abs(prob.q_opt(exc.x)[1:] - prob.q_opt(exc.x)[:-1]).max() < 0.2  # unseen at 100
+    assert plan(m, s.with_(case="C4")).metrics.final_position_error_m < 1e-3

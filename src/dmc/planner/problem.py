@@ -76,6 +76,11 @@ JOINT_MARGIN = 1e-4  # [rad] planned angles keep this far inside the limits
 INNER = 1.0 - 2e-4
 SCALE = {"arm": 0.01, "wheel": 10.0, "zeta": 0.01}  # typical rates [rad/s] of each profile
 MAX_OPT_STEPS = 200  # RK4 steps the optimizer integrates eq. (3) with (C2-C4)
+#: the decoded motion (the exported trajectory and the dense clearance check) is sampled, and
+#: for C2-C4 integrated by RK4, with at least this many steps per optimizer step: converged
+#: (the paper's C2 differs from a 4x finer integration by 2e-7 rad; its optimizer's own
+#: 100 steps by 2e-3 rad, 0.5 mm at the grasp point)
+DENSE = 10
 
 
 class Evaluation(NamedTuple):
@@ -312,6 +317,59 @@ class Problem:
     def reset(self) -> None:
         """Forget cached evaluations (after the constraint set or margin changed)."""
         self._memo.clear()
+
+    @property
+    def substeps(self) -> int:
+        """Steps of the decoded motion per output interval: at least DENSE per optimizer step."""
+        n_out, n_opt = len(self.t) - 1, len(self.t_opt) - 1
+        return max(1, -(-DENSE * n_opt // n_out))
+
+    def fine_motion(self, x: Array) -> tuple[Array, Array]:
+        """The decoded motion of x: times (M,) [s] (``substeps`` per output interval, so the
+        output samples are every ``substeps``-th) and arm angles (M, 7) [rad], the exact
+        integral of the rate splines (C1) or eq. (3) integrated by RK4 on that grid (C2-C4:
+        converged, unlike the optimizer's coarser grid, which the solve checks against it).
+        The last one is kept."""
+        x = np.asarray(x, dtype=float)
+        key = ("fine", x.tobytes())
+        if key not in self._memo:
+            n = (len(self.t) - 1) * self.substeps + 1
+            t = np.linspace(0.0, self.scenario.t_f, n)
+            self._memo[key] = (t, self.q_opt(x, t))
+        return self._memo[key]
+
+    def fine_arm_rates(self, x: Array) -> Array:
+        """φ̇_m (M, 7) [rad/s] along :meth:`fine_motion` (eq. (3) at its angles; C1: the
+        rate splines): the speed limits must hold between the output samples too (eq. (3)
+        grows fast near a configuration where H̃_bm, or C3's pivot columns, is singular)."""
+        t, q = self.fine_motion(x)
+        blocks = self._blocks(self.full(np.asarray(x, dtype=float)))
+        B_t = self._basis_at(t)[0]
+        if self.case == "C1":
+            return B_t @ blocks[0]
+        return self._wheel_case_rates(dmc_kinematics(self.model, q), B_t, blocks)[1]
+
+    def pivot_determinants(self, x: Array) -> tuple[Array, Array]:
+        """C3: times (M,) [s] of :meth:`fine_motion` and det of the basic solution's 3x3
+        matrix (H̃_bm's columns of the three moving joints) there, divided by its value at
+        t_0. Eq. (3) divides by it: the motion cannot pass where it changes sign (the joint
+        rates grow without bound on the way; a discrete integration steps over it)."""
+        if self.pivots is None:
+            raise ValueError("only C3 has a basic solution")
+        t, q = self.fine_motion(x)
+        Ht = dmc_kinematics(self.model, q).Ht_bm[:, :, list(self.pivots)]
+        d = np.linalg.det(Ht)
+        return t, d / d[0]
+
+    def model_error(self, x: Array) -> float:
+        """[rad] the largest difference of the optimizer's arm angles (its RK4 grid) from the
+        converged ones of :meth:`fine_motion` (0 for C1, whose angles are exact)."""
+        if self.case == "C1":
+            return 0.0
+        t, q = self.fine_motion(x)
+        q_opt = self.q_opt(x)
+        fine_at_opt = np.column_stack([np.interp(self.t_opt, t, q[:, j]) for j in range(7)])
+        return float(np.abs(q_opt - fine_at_opt).max())
 
     # -- flight rules beyond the paper ---------------------------------------------------
     def q_opt(self, x: Array, t: Array | None = None) -> Array:
@@ -627,9 +685,10 @@ class Problem:
             u = wheel_rates_from_arm(K.Ht_bm, K.Ht_br, dq)
             q_rw = q0_rw + _cumtrapz(u, self.t)
         else:
-            # the compiled RK4 of eq. (3) on the output grid (same steps as
-            # dmc.rollout.rollout_wheel_rates, which the tests compare it with)
-            q = self._rollout([C[None] for C in blocks], self.t)[0]
+            # the compiled RK4 of eq. (3) with ``substeps`` steps per output interval (the
+            # same steps as dmc.rollout.rollout_wheel_rates on that grid, which the tests
+            # compare it with), at the output samples
+            q = self.fine_motion(x)[1][:: self.substeps]
             u, dq = self._wheel_case_rates(dmc_kinematics(model, q), B_t, blocks)
             q_rw = q0_rw + A_t @ blocks[0]  # exact integral of the wheel-rate spline
         traj = dmc_trajectory(model, self.t, q, dq, q_rw, u)
@@ -677,6 +736,7 @@ def build_problem(
     frozen: tuple[int, ...] = (),
     reach_hint: Array | None = None,
     start: str = "auto",
+    opt_steps: int | None = None,
 ) -> Problem:
     """Validate the scenario, check the target is reachable, and set up the problem.
 
@@ -690,6 +750,8 @@ def build_problem(
             corridor for a spinning target, the flyable C1 path for C3 and C4, else the
             straight joint path), "straight" (the smooth joint path to the reaching
             configuration) or "flyable" (the joint path of the C1 plan; C1 itself: straight).
+        opt_steps: C2-C4: RK4 steps of the optimizer's grid (default: one per output
+            interval, at most MAX_OPT_STEPS; the solve asks for more when they were too few).
     Raises:
         InputError: a field of the scenario is invalid.
         InfeasiblePlanError: the target is out of reach (constraint "reach"), or the grasp point
@@ -737,7 +799,7 @@ def build_problem(
     if s.case == "C1":
         t_opt = t
     else:
-        steps = min(s.n_samples - 1, MAX_OPT_STEPS)
+        steps = opt_steps or min(s.n_samples - 1, MAX_OPT_STEPS)
         t_opt = np.linspace(0.0, s.t_f, steps + 1)
     r_g0 = dmc_kinematics(model, q0).r_g_rel
     cm = collision_model(model, s.target_body)

@@ -1,12 +1,17 @@
 """Solve a built :class:`~dmc.planner.problem.Problem` with SLSQP and check the result.
 
-A solution is accepted only if its rollout on the output samples meets every constraint:
-final position within 1 mm (eq. 5), final velocity within 1e-4 m/s (eq. 6; relative to a spinning
-target's grasp point), with ``match_orientation`` the gripper's axis within 0.5 deg of the
-fixture's and its angular velocity within 1e-4 rad/s of the target's, joints inside their
-limits (eq. 7), |τ_r| <= τ_max (eq. 8), joint and wheel speeds within the URDF's limits, and,
-on a grid ten times denser than the optimizer's samples, the clearance between every pair of
-bodies (within 0.5 mm). Otherwise :class:`InfeasiblePlanError` says which constraint failed and
+A solution is accepted only if its converged motion (``Problem.fine_motion``: eq. (3)
+integrated with at least 10 RK4 steps per optimizer step, sampled at the output times) meets
+every constraint, C3's basic solution keeps clear of its singular configurations (where eq. (3)
+turns the joints without bound: a coarse integration steps over them), the arm's speed limits
+hold between the samples too, and: final position within 1 mm (eq. 5), final velocity within
+1e-4 m/s (eq. 6; relative to a spinning target's grasp point), with ``match_orientation`` the
+gripper's axis within 0.5 deg of the fixture's and its angular velocity within 1e-4 rad/s of
+the target's, joints inside their limits (eq. 7), |τ_r| <= τ_max (eq. 8), joint and wheel
+speeds within the URDF's limits, and, on that grid (ten times denser than the optimizer's
+samples), the clearance between every pair of bodies (within 0.5 mm). A run that keeps every
+constraint at its own samples while its converged motion breaks one is solved again on a
+finer RK4 grid. Otherwise :class:`InfeasiblePlanError` says which constraint failed and
 by how much, and carries the solver report.
 
 The clearance is constrained at the samples for the pairs that come near (``screen_items``);
@@ -50,7 +55,6 @@ JOINT_TOL = 1e-6  # [rad] eq. (7)
 FTOL = 1e-4
 RATE_RTOL = 1e-6  # relative slack on the speed limits
 CLEARANCE_TOL = 5e-4  # [m] the dense check may find the clearance short by this much
-DENSE = 10  # the dense check's samples per optimizer interval
 #: SLSQP iterations a warm start gets before the default guess is tried. SLSQP starts each run
 #: with an identity Hessian, so even a small move costs C2 a new descent of its flat valley:
 #: re-solves after a move of up to 2 cm took 46-85 iterations (paper scenario), and a leash
@@ -60,6 +64,12 @@ WARM_MAXITER = 100
 #: not converge: it is not run again with more clearance pairs (measured: such re-runs of a
 #: C2 request took 16 s and ended no nearer)
 UNCONVERGED = 1e-2
+#: [rad] a plan that fails the checks only in the converged motion, while the optimizer's arm
+#: angles differ from it by more than this, is re-solved on a grid fine enough for this error
+MODEL_TOL = 1e-5
+MAX_OPT_REFINED = 800  # RK4 steps: the finest optimizer grid tried
+#: C3's basic-solution determinant (relative to t_0) must stay above this along the motion
+SINGULAR_TOL = 1e-3
 MAX_ROUNDS = 4  # SLSQP runs: the first, and re-runs after the dense check adds pairs or margin
 #: a preview (``until_feasible``) stops at the first iterate whose every sampled row, screened
 #: or not, is kept within this (m, cm/s, rad, fraction of a limit): well inside the acceptance
@@ -179,6 +189,12 @@ def solve(
 ) -> PlanResult:
     """Run SLSQP with exact gradients from ``problem.x0``; verify; return the plan.
 
+    The checks are made on the converged motion (``Problem.fine_motion``). When a run keeps
+    every constraint at its own samples but that motion breaks one, the optimizer's RK4 grid
+    was too coarse (C2-C4: eq. (3) changes fast near configurations where H̃_bm is nearly
+    singular): the problem is built again on a grid twice as fine and solved from the run's
+    x, up to ``MAX_OPT_REFINED`` steps.
+
     Args:
         progress: called after every iteration; returning ``False`` cancels the solve
             (raises :class:`CancelledError`).
@@ -192,7 +208,59 @@ def solve(
         InfeasiblePlanError: no plan meets the constraints (see module docstring).
         CancelledError: the progress callback asked to stop.
     """
+    from dmc.planner.problem import build_problem
+
     t0 = time.perf_counter() if t_start is None else t_start
+    prob, notes = problem, []
+    while True:
+        try:
+            res = _solve_on_grid(prob, progress, maxiter, warm_started, t0, until_feasible)
+        except InfeasiblePlanError as exc:
+            x, steps = exc.x, len(prob.t_opt) - 1
+            if (
+                x is None
+                or prob.case == "C1"
+                or exc.constraint == "singularity"  # a finer grid would step over it too
+                or steps >= MAX_OPT_REFINED
+                or _sampled_violation(prob.evaluate(x)) > PREVIEW_TOL
+                or prob.model_error(x) <= MODEL_TOL
+            ):
+                raise
+            # feasible on the optimizer's grid, not in the converged motion: a finer grid, as
+            # fine as RK4's error (~ h^4) says it needs to be
+            err = prob.model_error(x)
+            factor = 2 ** int(np.clip(np.round(np.log2((err / MODEL_TOL) ** 0.25)), 1, 3))
+            finer = min(factor * steps, MAX_OPT_REFINED)
+            notes.append(
+                f"re-solved on {finer} RK4 steps (on {steps} the arm angles were off by "
+                f"{err:.2g} rad)"
+            )
+            again = build_problem(
+                prob.model, prob.scenario, x, reach_hint=prob.q_reach, opt_steps=finer
+            )
+            if _sampled_violation(again.evaluate(x)) > UNCONVERGED:
+                # x's motion on the finer grid is another one (it went past a configuration
+                # where eq. (3) is singular): start where this solve started
+                again = build_problem(
+                    prob.model, prob.scenario, prob.x0, reach_hint=prob.q_reach, opt_steps=finer
+                )
+            prob, warm_started = again, True
+            continue
+        if not notes:
+            return res
+        message = "; ".join([res.report.message.strip(), *notes])
+        return res._replace(report=res.report._replace(message=message))
+
+
+def _solve_on_grid(
+    problem: Problem,
+    progress: Callable[[Progress], bool | None] | None,
+    maxiter: int,
+    warm_started: bool,
+    t0: float,
+    until_feasible: bool,
+) -> PlanResult:
+    """One solve on the problem's own grid (see :func:`solve`)."""
     it = [0]
     stopped = [False]
 
@@ -307,7 +375,7 @@ def _checked(
     )
     metrics = plan_metrics(problem.model, problem.scenario, traj, dense)
     try:
-        check_feasible(problem, traj, metrics, report)
+        check_feasible(problem, traj, metrics, report, problem.fine_arm_rates(x), x)
     except InfeasiblePlanError as exc:
         exc.x = np.array(x, dtype=float)
         raise
@@ -315,11 +383,12 @@ def _checked(
 
 
 def dense_clearance(problem: Problem, x: NDArray) -> Clearance:
-    """The least clearance of x's motion on a grid DENSE times finer than the optimizer's."""
-    t = np.linspace(0.0, problem.scenario.t_f, DENSE * (len(problem.t_opt) - 1) + 1)
+    """The least clearance of x's converged motion (``Problem.fine_motion``: at least DENSE
+    samples per optimizer step), every pair evaluated at the output samples."""
+    t, q = problem.fine_motion(x)
     R_t, p_t = problem.target_poses(t)
     return dense_least_clearance(
-        problem.collision, problem.model, t, problem.q_opt(x, t), R_t, p_t, problem.r_g0, DENSE
+        problem.collision, problem.model, t, q, R_t, p_t, problem.r_g0, problem.substeps
     )
 
 
@@ -350,9 +419,18 @@ def _refine(problem: Problem, x: NDArray, dense: Clearance) -> bool:
     return False
 
 
-def check_feasible(problem: Problem, traj: Trajectory, m: Metrics, report: SolverReport) -> None:
+def check_feasible(
+    problem: Problem,
+    traj: Trajectory,
+    m: Metrics,
+    report: SolverReport,
+    arm_rates: NDArray | None = None,
+    x: NDArray | None = None,
+) -> None:
     """Raise :class:`InfeasiblePlanError` naming the first constraint the trajectory breaks
-    (``m.min_clearance_*`` from the dense check)."""
+    (``m.min_clearance_*`` from the dense check; the arm's speed limits also on ``arm_rates``
+    (M, 7) [rad/s], the rates between the samples, when given; with the plan's ``x``, C3's
+    basic solution must stay away from its singular configurations)."""
     s, model = problem.scenario, problem.model
     lo, hi = model.q_lower[model.arm], model.q_upper[model.arm]
     over = np.maximum(traj.q_arm - hi, lo - traj.q_arm)  # > 0 outside
@@ -377,19 +455,50 @@ def check_feasible(problem: Problem, traj: Trajectory, m: Metrics, report: Solve
             f" deg by {np.degrees(joint_excess):.3g} deg{hint}",
             report,
         )
+    if problem.pivots is not None and x is not None:
+        t, ratio = problem.pivot_determinants(x)
+        k = int(np.argmin(ratio))
+        if ratio[k] < SINGULAR_TOL:
+            joints = [j + 1 for j in problem.pivots]
+            across = (
+                " (the grasp configuration lies across such a configuration from the start)"
+                if ratio[-1] <= 0
+                else ""
+            )
+            raise InfeasiblePlanError(
+                "singularity",
+                float(SINGULAR_TOL - ratio[k]),
+                f"near t = {t[k]:.1f} s the three moving joints {joints} can no longer take the "
+                f"wheels' momentum: the determinant of their columns of H̃_bm "
+                f"{'changes sign' if ratio[k] <= 0 else 'falls to ' + f'{ratio[k]:.2g}'} "
+                f"(relative to t_0), and eq. (3)'s basic solution turns them without bound "
+                f"there{across}; move the grasp point or use C1, C2 or C4{hint}",
+                report,
+            )
+    fine = traj.dq_arm if arm_rates is None else np.vstack([traj.dq_arm, arm_rates])
     for what, rates, limit in (
-        ("arm_joint", traj.dq_arm, model.dq_max[model.arm]),
+        ("arm_joint", fine, model.dq_max[model.arm]),
         ("rw_joint", traj.dq_rw, model.dq_max[model.wheels]),
     ):
         ratio = np.abs(rates).max(axis=0) / limit
         k = int(np.argmax(ratio))
         if ratio[k] > 1.0 + RATE_RTOL:
             excess = float(np.abs(rates[:, k]).max() - limit[k])
+            at_samples = what == "arm_joint" and np.abs(traj.dq_arm[:, k]).max() <= limit[k] * (
+                1.0 + RATE_RTOL
+            )
+            advice = (
+                "between the samples: the motion passes near a configuration where eq. (3) "
+                "is singular (the arm cannot take the wheels' momentum there); move the grasp "
+                "point or try another case"
+                if at_samples
+                else "raise the final time"
+            )
             raise InfeasiblePlanError(
                 "joint_velocity" if what == "arm_joint" else "wheel_speed",
                 excess,
                 f"{what}{k + 1} turns at {np.abs(rates[:, k]).max():.4g} rad/s, over its speed "
-                f"limit {limit[k]:g} rad/s by {excess:.3g} rad/s; raise the final time{hint}",
+                f"limit {limit[k]:g} rad/s by {excess:.3g} rad/s; {advice}{hint}",
                 report,
             )
     if s.avoid_collisions and m.min_clearance_m < s.clearance - CLEARANCE_TOL:
