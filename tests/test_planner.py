@@ -324,3 +324,25 @@ def test_c3_through_a_singular_configuration_is_refused(variant_models):
     assert np.abs(ref.dq_arm).max() > m.dq_max[m.arm].max()  # and over the speed limit there
     assert np.abs(prob.q_opt(exc.x)[1:] - prob.q_opt(exc.x)[:-1]).max() < 0.2  # unseen at 100
     assert plan(m, s.with_(case="C4")).metrics.final_position_error_m < 1e-3
+
+
+def test_a_plan_on_too_coarse_a_grid_is_solved_again_finer(model):
+    """With 11 samples (10 RK4 steps on the optimizer's grid) C3's flyable plan keeps every
+    constraint on that grid, but not in the motion eq. (3) really gives its wheel rates; the
+    planner solves it again on a finer grid. What it returns is that motion: an independent
+    RK4 (dmc.rollout) 4x finer agrees to 1e-6 rad and reaches the grasp point within 1 mm,
+    inside the joint limits and the speed limits."""
+    s = PAPER_SCENARIO.with_(case="C3", n_samples=11)
+    res = plan(model, s)
+    assert "re-solved on" in res.report.message
+    prob = build_problem(model, s)
+    (u_fn,) = prob.rate_functions(res.x)
+    t = np.linspace(0.0, s.t_f, 1601)  # 160 steps per output interval
+    ref = rollout_wheel_rates(
+        model, t, np.array(s.q0_arm), np.zeros(3), u_fn, "basic", None, res.pivots
+    )
+    assert np.abs(res.trajectory.q_arm - ref.q_arm[::160]).max() < 1e-6
+    assert np.linalg.norm(ref.ee_pos[-1] - np.asarray(s.target)) < 1e-3
+    lo, hi = model.q_lower[model.arm], model.q_upper[model.arm]
+    assert np.all(ref.q_arm >= lo - 1e-9) and np.all(ref.q_arm <= hi + 1e-9)
+    assert np.abs(ref.dq_arm).max() <= model.dq_max[model.arm].max() * (1 + 1e-5)
