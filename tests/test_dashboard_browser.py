@@ -372,7 +372,8 @@ def test_a_drag_through_a_refused_point_stays_quiet(browser, dash):
     drag(end)
     drag(end, "end")
     _wait(lambda: session.result["scenario"]["target"] == list(end), timeout=60, what="release")
-    assert session.plans_shown > n1
+    # the plan is counted once it is drawn (the result is set first): wait for that too
+    _wait(lambda: session.plans_shown > n1, timeout=30, what="the release's plan drawn")
     page.close()
 
 

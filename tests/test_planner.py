@@ -297,13 +297,19 @@ def test_an_infeasible_answer_says_which_starts_were_tried(model):
         plan(model, s)
 
 
-def test_c3_through_a_singular_configuration_is_refused(variant_models):
-    """On the short tilted arm, C3's three joints reach the grasp point only across a
-    configuration where their columns of H̃_bm are singular: the optimizer's RK4 (100 steps)
-    steps over it, but the motion eq. (3) gives those wheel rates turns the joints without
-    bound there (an independent RK4 of the planner's last iterate at 8000 steps shows it).
-    The planner says so instead of returning that plan; C4, one of the cases it points to,
-    plans the same request."""
+def test_c3_across_a_singular_configuration_is_refused(variant_models):
+    """On the short tilted arm, every configuration of C3's three joints that reaches its
+    grasp point has the determinant of their columns of H̃_bm (eq. 3's basic solution) of the
+    other sign than at the start, so no motion of those joints gets there without passing a
+    configuration where the basic solution turns them without bound (earlier versions
+    returned a plan whose coarse RK4 stepped over it). Checked independently: the reaching
+    configurations found by least squares from a grid of starts, and the determinant from the
+    link-by-link momentum matrices. The planner refuses at once and names the cause; C4, one
+    of the cases it points to, plans the same request."""
+    import itertools
+
+    from scipy.optimize import least_squares
+
     from dmc.chaser_variants import VARIANTS, variant_scenario
 
     v = next(v for v in VARIANTS if v.name == "short_arm_tilted")
@@ -311,18 +317,30 @@ def test_c3_through_a_singular_configuration_is_refused(variant_models):
     s = variant_scenario(m, v.q0_deg)
     with pytest.raises(InfeasiblePlanError) as info:
         plan(m, s.with_(case="C3"))
-    exc = info.value
-    assert exc.constraint == "singularity" and "use C1, C2 or C4" in str(exc)
-    prob = build_problem(m, s.with_(case="C3"))
-    (u_fn,) = prob.rate_functions(exc.x)
-    t = np.linspace(0.0, s.t_f, 8001)
-    ref = rollout_wheel_rates(
-        m, t, np.array(s.q0_arm), np.zeros(3), u_fn, "basic", None, prob.pivots
-    )
-    det = np.linalg.det(dmc_kinematics(m, ref.q_arm).Ht_bm[:, :, list(prob.pivots)])
-    assert np.any(np.sign(det[1:]) != np.sign(det[0]))  # it passes the singular configuration
-    assert np.abs(ref.dq_arm).max() > m.dq_max[m.arm].max()  # and over the speed limit there
-    assert np.abs(prob.q_opt(exc.x)[1:] - prob.q_opt(exc.x)[:-1]).max() < 0.2  # unseen at 100
+    assert info.value.constraint == "singularity" and "use C1, C2 or C4" in str(info.value)
+
+    q0 = np.asarray(s.q0_arm)
+    H0 = momentum_matrices(m, np.concatenate([q0, np.zeros(3)])).Ht_bm
+    piv = [0, 1, 2]  # the QR pivots of H̃_bm(q0) on this arm (the message names joints 1-3)
+    assert "joints [1, 2, 3]" in str(info.value)
+    r_g0 = dmc_kinematics(m, q0).r_g_rel
+    lo, hi = m.q_lower[m.arm][piv], m.q_upper[m.arm][piv]
+
+    def full(z):
+        q = q0.copy()
+        q[piv] = z
+        return q
+
+    def res(z):
+        return dmc_kinematics(m, full(z)).ee_position(r_g0) - np.asarray(s.target)
+
+    signs = []
+    for frac in itertools.product((0.1, 0.5, 0.9), repeat=3):
+        sol = least_squares(res, lo + np.array(frac) * (hi - lo), bounds=(lo, hi), xtol=1e-14)
+        if np.linalg.norm(sol.fun) < 1e-6:
+            H = momentum_matrices(m, np.concatenate([full(sol.x), np.zeros(3)])).Ht_bm
+            signs.append(np.sign(np.linalg.det(H[:, piv]) * np.linalg.det(H0[:, piv])))
+    assert signs and all(sg < 0 for sg in signs), signs
     assert plan(m, s.with_(case="C4")).metrics.final_position_error_m < 1e-3
 
 

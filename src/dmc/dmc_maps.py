@@ -52,6 +52,13 @@ def qr_pivots(Ht_bm: NDArray[np.floating]) -> tuple[int, int, int]:
     return tuple(int(p) for p in np.sort(piv[:3]))  # type: ignore[return-value]
 
 
+def basic_determinant(Ht_bm: Array, pivots: tuple[int, ...]) -> Array:
+    """det of the basic solution's 3 x 3 matrix, H̃_bm's columns of the three ``pivots``
+    (..., 3, 7) -> (...,). Eq. (3)'s basic solution divides by it: where it vanishes the three
+    joints cannot take the wheels' momentum, and a motion cannot pass where it changes sign."""
+    return np.linalg.det(np.asarray(Ht_bm)[..., list(pivots)])
+
+
 def arm_rates_from_wheels(
     Ht_bm: Array,
     Ht_br: Array,

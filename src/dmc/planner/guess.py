@@ -197,6 +197,7 @@ def clear_reach_configuration(
     margins: tuple[float, ...],
     starts: int = 8,
     axis: NDArray | None = None,
+    admissible: Callable[[NDArray], bool] | None = None,
 ) -> Reach | None:
     """A reaching configuration whose bodies keep a margin [m] apart, nearest to q0.
 
@@ -207,7 +208,9 @@ def clear_reach_configuration(
     fixed set of spread-out starts (the reaching configurations of three joints are isolated:
     elbow up or down) at the smallest margin; returns the first configuration that satisfies
     everything, or ``None``. With ``axis`` (3,) the gripper's approach axis must also point
-    along it (two more equalities, and a · axis >= 0).
+    along it (two more equalities, and a · axis >= 0). ``admissible(q)``: three joints only,
+    a further test a configuration must pass (C3: on the start's side of the basic solution's
+    singular configurations).
     """
     q0_arm = np.asarray(q0_arm, dtype=float)
     target = np.asarray(target, dtype=float)
@@ -242,7 +245,8 @@ def clear_reach_configuration(
                 res, np.clip(z0, lo, hi), jac=jac, bounds=(lo, hi), xtol=1e-12, ftol=1e-12
             )
             z = sol.x
-            if reached(z) and distances(full(z))[0].min() >= margins[-1]:
+            ok = admissible is None or admissible(full(z))
+            if ok and reached(z) and distances(full(z))[0].min() >= margins[-1]:
                 d = float(np.sum((z - z_ref) ** 2))
                 if best is None or d < best[0]:
                     best = (d, z)

@@ -48,6 +48,7 @@ from dmc.collision import (
 )
 from dmc.dmc_maps import (
     arm_rates_from_wheels,
+    basic_determinant,
     qr_pivots,
     wheel_rates_from_arm,
 )
@@ -60,7 +61,13 @@ from dmc.planner.profiles import RateBasis
 from dmc.planner.refusals import check_grasp_point, check_start_clearance
 from dmc.planner.scenario import Scenario, check_scenario
 from dmc.planner.screening import screen_items, screen_limits
-from dmc.planner.starts import clear_reach, corridor_path, flyable_path, initial_guess
+from dmc.planner.starts import (
+    check_reach_side,
+    clear_reach,
+    corridor_path,
+    flyable_path,
+    initial_guess,
+)
 from dmc.rollout import dmc_trajectory
 from dmc.rotations import wxyz_from_matrix
 from dmc.trajectory import Trajectory
@@ -357,8 +364,7 @@ class Problem:
         if self.pivots is None:
             raise ValueError("only C3 has a basic solution")
         t, q = self.fine_motion(x)
-        Ht = dmc_kinematics(self.model, q).Ht_bm[:, :, list(self.pivots)]
-        d = np.linalg.det(Ht)
+        d = basic_determinant(dmc_kinematics(self.model, q).Ht_bm, self.pivots)
         return t, d / d[0]
 
     def model_error(self, x: Array) -> float:
@@ -820,6 +826,8 @@ def build_problem(
             prob.q_reach = np.asarray(reach_hint, dtype=float)
         elif not warm:
             clear_reach(prob)
+    if prob.pivots is not None and not warm and reach_hint is None:
+        check_reach_side(prob)  # C3: a configuration it can get to without a singularity
     if warm:
         prob.x0 = np.asarray(warm_start, dtype=float).copy()
     else:

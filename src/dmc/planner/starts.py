@@ -5,6 +5,7 @@ spinning target along its handle's approach axis."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -12,7 +13,7 @@ from numpy.typing import NDArray
 
 from dmc.capture import FIXTURE_APPROACH_AXIS
 from dmc.collision import sphere_distances
-from dmc.dmc_maps import wheel_rates_from_arm
+from dmc.dmc_maps import basic_determinant, wheel_rates_from_arm
 from dmc.errors import InfeasiblePlanError
 from dmc.momentum import dmc_kinematics
 from dmc.planner.guess import clear_reach_configuration, smooth_step, track_path
@@ -51,11 +52,66 @@ def clear_reach(prob: Problem) -> None:
     axis = prob.motion.desired_axis if aligned else None
     margins = (s.clearance + GUESS_MARGIN_M, s.clearance)
     target = np.asarray(s.target)
-    clear = clear_reach_configuration(model, q0, target, joints, at, margins, axis=axis)
+    ok = same_side(prob)
+    clear = clear_reach_configuration(
+        model, q0, target, joints, at, margins, axis=axis, admissible=ok
+    )
     if clear is None and axis is not None and not s.match_orientation:
-        clear = clear_reach_configuration(model, q0, target, joints, at, margins)
+        clear = clear_reach_configuration(model, q0, target, joints, at, margins, admissible=ok)
     if clear is not None:  # else the optimizer starts from the plain reach and tries its best
         prob.q_reach = clear.q_arm
+
+
+#: C3: a reaching configuration's basic-solution determinant, relative to t_0, must exceed this
+SIDE_MARGIN = 0.01
+
+
+def same_side(prob: Problem) -> Callable[[Array], bool] | None:
+    """C3: a test that arm angles (7,) lie on the start's side of the basic solution's
+    singular configurations (``dmc_maps.basic_determinant`` of the same sign, not near 0);
+    None for the other cases."""
+    if prob.pivots is None:
+        return None
+    K = dmc_kinematics(prob.model, np.asarray(prob.scenario.q0_arm, dtype=float))
+    det0, piv = float(basic_determinant(K.Ht_bm, prob.pivots)), prob.pivots
+
+    def ok(q: Array) -> bool:
+        det = float(basic_determinant(dmc_kinematics(prob.model, q).Ht_bm, piv))
+        return det / det0 > SIDE_MARGIN
+
+    return ok
+
+
+def check_reach_side(prob: Problem) -> None:
+    """C3: refuse before solving when the configuration the guess heads to lies across a
+    singular configuration of the basic solution and no other one that reaches the grasp
+    point (three joints: elbow up or down, isolated) lies on the start's side; else head for
+    one that does."""
+    ok = same_side(prob)
+    if ok is None or ok(prob.q_reach):
+        return
+    s, joints = prob.scenario, prob.pivots
+    assert joints is not None
+
+    def no_distances(q: Array) -> tuple[Array, Array]:
+        return np.full(1, np.inf), np.zeros((1, 7))
+
+    other = clear_reach_configuration(
+        prob.model, np.asarray(s.q0_arm, dtype=float), np.asarray(s.target), joints,
+        no_distances, (0.0,), admissible=ok,
+    )  # fmt: skip
+    if other is not None:
+        prob.q_reach = other.q_arm
+        return
+    moving = [j + 1 for j in joints]
+    raise InfeasiblePlanError(
+        "singularity",
+        float("nan"),  # refused before solving
+        f"C3 moves only joints {moving}, and every configuration of theirs that reaches the "
+        f"grasp point lies across a singular configuration of eq. (3)'s basic solution from "
+        f"the start (the determinant of their columns of H̃_bm changes sign on the way, where "
+        f"the joints would turn without bound): use C1, C2 or C4, or move the grasp point",
+    )
 
 
 def initial_guess(prob: Problem, path: tuple[Array, Array] | None = None) -> Array:
