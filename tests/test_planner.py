@@ -364,3 +364,32 @@ def test_a_plan_on_too_coarse_a_grid_is_solved_again_finer(model):
     lo, hi = model.q_lower[model.arm], model.q_upper[model.arm]
     assert np.all(ref.q_arm >= lo - 1e-9) and np.all(ref.q_arm <= hi + 1e-9)
     assert np.abs(ref.dq_arm).max() <= model.dq_max[model.arm].max() * (1 + 1e-5)
+
+
+def test_c3_keeps_clear_of_a_singular_configuration_on_its_way(variant_models):
+    """On the corner-mounted arm, C3's grasp point at (2.958, 0.577, 1.607) m is reached by its
+    three joints on the start's side of the basic solution's singular configurations, but the
+    shortest motion there dips through one (earlier versions returned that plan; its motion by
+    eq. (3) is not the planned one). With the determinant constrained at the optimizer's
+    samples the plan goes around: an independent 4x finer RK4 (dmc.rollout) agrees with it to
+    1e-6 rad and reaches the grasp point within 1 mm, the determinant from the link-by-link
+    momentum matrices keeps its sign all the way, and the joints keep their speed limits."""
+    from dmc.chaser_variants import VARIANTS
+
+    v = next(v for v in VARIANTS if v.name == "corner_mount")
+    m = variant_models[v.name]
+    q0 = np.radians(np.asarray(v.q0_deg, dtype=float))
+    s = PAPER_SCENARIO.with_(
+        case="C3", q0_arm=tuple(float(a) for a in q0), target=(2.958, 0.5774, 1.6069)
+    )
+    res = plan(m, s)
+    (u_fn,) = build_problem(m, s).rate_functions(res.x)
+    t = np.linspace(0.0, s.t_f, 4001)  # 40 steps per output interval
+    ref = rollout_wheel_rates(m, t, q0, np.zeros(3), u_fn, "basic", None, res.pivots)
+    assert np.abs(res.trajectory.q_arm - ref.q_arm[::40]).max() < 1e-6
+    assert np.linalg.norm(ref.ee_pos[-1] - np.asarray(s.target)) < 1e-3
+    piv = list(res.pivots)
+    Q = np.hstack([ref.q_arm, np.zeros((len(t), 3))])
+    det = np.linalg.det(momentum_matrices(m, Q).Ht_bm[:, :, piv])
+    assert np.all(det / det[0] > 0)
+    assert np.abs(ref.dq_arm).max() <= m.dq_max[m.arm].max() * (1 + 1e-5)

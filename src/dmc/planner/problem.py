@@ -62,6 +62,7 @@ from dmc.planner.refusals import check_grasp_point, check_start_clearance
 from dmc.planner.scenario import Scenario, check_scenario
 from dmc.planner.screening import screen_items, screen_limits
 from dmc.planner.starts import (
+    SIDE_MARGIN,
     check_reach_side,
     clear_reach,
     corridor_path,
@@ -487,18 +488,18 @@ class Problem:
         lo = model.q_lower[model.arm] + JOINT_MARGIN
         hi = model.q_upper[model.arm] - JOINT_MARGIN
         rate = rate.reshape(B, -1)
-        ineq = np.concatenate(
-            [
-                1.0 - tau_n,
-                1.0 + tau_n,
-                (q - lo).reshape(B, -1),
-                (hi - q).reshape(B, -1),
-                1.0 - rate,
-                1.0 + rate,
-            ],
-            axis=-1,
-        )
-        return obj, eq, ineq, q
+        parts = [
+            1.0 - tau_n,
+            1.0 + tau_n,
+            (q - lo).reshape(B, -1),
+            (hi - q).reshape(B, -1),
+            1.0 - rate,
+            1.0 + rate,
+        ]
+        if self.pivots is not None:  # C3: clear of the basic solution's singularities
+            det = basic_determinant(K.Ht_bm[:, 1:], self.pivots)
+            parts.append(det * self._det_scale - SIDE_MARGIN)
+        return obj, eq, np.concatenate(parts, axis=-1), q
 
     def _c1_with_jacobian(self, x: Array) -> Evaluation:
         """C1 exploits that every output at sample i depends on (φ_m(t_i), φ̇_m(t_i)) only:
@@ -633,7 +634,24 @@ class Problem:
             [1 - tau, 1 + tau, (q - lo).ravel(), (hi - q).ravel(), 1 - rate, 1 + rate]
         )
         d_ineq = np.vstack([-Jtau, Jtau, Jq, -Jq, -Jrate, Jrate])
+        if self.pivots is not None:  # C3: clear of the basic solution's singularities
+            cols = list(self.pivots)
+            Sp = Ht_bm[1:][:, :, cols]  # (N-1, 3, 3)
+            det = np.linalg.det(Sp)
+            # d det / d φ_j = det tr(S⁻¹ dS/dφ_j)
+            dS = dHt[1:][:, :, cols, :]  # (N-1, 3, 3, 7)
+            ddet = det[:, None] * np.einsum("nij,njik->nk", np.linalg.inv(Sp), dS)
+            scale = self._det_scale
+            ineq = np.concatenate([ineq, det * scale - SIDE_MARGIN])
+            d_ineq = np.vstack([d_ineq, np.einsum("nk,nkx->nx", ddet * scale, S[1:])])
         return Evaluation(obj, eq, ineq, d_obj, d_eq, d_ineq), q, S
+
+    @property
+    def _det_scale(self) -> float:
+        """1 / det of the basic solution's matrix at t_0 (C3): its rows are det(t) / det(t_0)."""
+        q0 = np.asarray(self.scenario.q0_arm, dtype=float)
+        assert self.pivots is not None
+        return 1.0 / float(basic_determinant(dmc_kinematics(self.model, q0).Ht_bm, self.pivots))
 
     def _rollout_sens(self, blocks: list[Array], t: Array) -> tuple[Array, Array]:
         """φ_m (len(t), 7) from eq. (3) by RK4 on grid t and its sensitivity (len(t), 7, nx)."""

@@ -26,12 +26,13 @@ RATE_SCREEN = 1 / 3  # speed rows are constrained above this fraction of the lim
 def limit_thresholds(prob: Problem, n_rows: int) -> Array:
     """(rows,) per base inequality row: a row is constrained while its margin is below this
     (torque rows always; joint limits within LIMIT_SCREEN_RAD; speeds over a third of the
-    limit)."""
+    limit; C3's basic-solution determinants always)."""
     n_tau = 2 * 3 * (len(prob.t) - 1)
     n_q = 2 * 7 * len(prob.t_opt)
+    n_det = len(prob.t_opt) - 1 if prob.pivots is not None else 0  # C3's, always constrained
     thr = np.full(n_rows, np.inf)
     thr[n_tau : n_tau + n_q] = LIMIT_SCREEN_RAD
-    thr[n_tau + n_q :] = 1.0 - RATE_SCREEN
+    thr[n_tau + n_q : n_rows - n_det] = 1.0 - RATE_SCREEN
     return thr
 
 
