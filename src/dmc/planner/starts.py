@@ -107,10 +107,11 @@ def check_reach_side(prob: Problem) -> None:
     raise InfeasiblePlanError(
         "singularity",
         float("nan"),  # refused before solving
-        f"C3 moves only joints {moving}, and every configuration of theirs that reaches the "
-        f"grasp point lies across a singular configuration of eq. (3)'s basic solution from "
-        f"the start (the determinant of their columns of H̃_bm changes sign on the way, where "
-        f"the joints would turn without bound): use C1, C2 or C4, or move the grasp point",
+        f"C3 moves only joints {moving}, and every configuration of theirs found to reach the "
+        f"grasp point (from 9 starts: they are isolated, elbow up or down) lies across a "
+        f"singular configuration of eq. (3)'s basic solution from the start (the determinant "
+        f"of their columns of H̃_bm changes sign on the way, where the joints would turn "
+        f"without bound): use C1, C2 or C4, or move the grasp point",
     )
 
 
