@@ -368,10 +368,10 @@ def test_a_plan_on_too_coarse_a_grid_is_solved_again_finer(model):
 
 def test_c3_keeps_clear_of_a_singular_configuration_on_its_way(variant_models):
     """On the corner-mounted arm, C3's grasp point at (2.958, 0.577, 1.607) m is reached by its
-    three joints on the start's side of the basic solution's singular configurations, but the
-    shortest motion there dips through one (earlier versions returned that plan; its motion by
-    eq. (3) is not the planned one). With the determinant constrained at the optimizer's
-    samples the plan goes around: an independent 4x finer RK4 (dmc.rollout) agrees with it to
+    three joints on the start's side of the basic solution's singular configurations, but
+    earlier versions' plan came within 0.1 % of one or crossed it (its determinant, relative
+    to the start, in the converged motion). With the determinant constrained at the
+    optimizer's samples the plan goes around: an independent 4x finer RK4 (dmc.rollout) agrees with it to
     1e-6 rad and reaches the grasp point within 1 mm, the determinant from the link-by-link
     momentum matrices keeps its sign all the way, and the joints keep their speed limits."""
     from dmc.chaser_variants import VARIANTS
