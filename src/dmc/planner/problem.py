@@ -346,27 +346,40 @@ class Problem:
             self._memo[key] = (t, self.q_opt(x, t))
         return self._memo[key]
 
+    def _fine_kinematics(self, x: Array):
+        """``dmc_kinematics`` along :meth:`fine_motion` (kept with it)."""
+        key = ("fine K", np.asarray(x, dtype=float).tobytes())
+        if key not in self._memo:
+            self._memo[key] = dmc_kinematics(self.model, self.fine_motion(x)[1])
+        return self._memo[key]
+
     def fine_arm_rates(self, x: Array) -> Array:
         """φ̇_m (M, 7) [rad/s] along :meth:`fine_motion` (eq. (3) at its angles; C1: the
         rate splines): the speed limits must hold between the output samples too (eq. (3)
         grows fast near a configuration where H̃_bm, or C3's pivot columns, is singular)."""
-        t, q = self.fine_motion(x)
+        t = self.fine_motion(x)[0]
         blocks = self._blocks(self.full(np.asarray(x, dtype=float)))
         B_t = self._basis_at(t)[0]
         if self.case == "C1":
             return B_t @ blocks[0]
-        return self._wheel_case_rates(dmc_kinematics(self.model, q), B_t, blocks)[1]
+        return self._wheel_case_rates(self._fine_kinematics(x), B_t, blocks)[1]
+
+    def basic_det_ratio(self, Ht_bm: Array) -> Array:
+        """C3: det of the basic solution's 3x3 matrix (the three moving joints' columns of
+        H̃_bm (..., 3, 7)) divided by its value at t_0 (...,). Eq. (3) divides by it: a motion
+        cannot pass where it changes sign (the joint rates grow without bound on the way; a
+        discrete integration steps over it)."""
+        assert self.pivots is not None, "only C3 has a basic solution"
+        key = "det0"
+        if key not in self._basis_memo:
+            q0 = np.asarray(self.scenario.q0_arm, dtype=float)
+            K0 = dmc_kinematics(self.model, q0)
+            self._basis_memo[key] = float(basic_determinant(K0.Ht_bm, self.pivots))
+        return basic_determinant(Ht_bm, self.pivots) / self._basis_memo[key]
 
     def pivot_determinants(self, x: Array) -> tuple[Array, Array]:
-        """C3: times (M,) [s] of :meth:`fine_motion` and det of the basic solution's 3x3
-        matrix (H̃_bm's columns of the three moving joints) there, divided by its value at
-        t_0. Eq. (3) divides by it: the motion cannot pass where it changes sign (the joint
-        rates grow without bound on the way; a discrete integration steps over it)."""
-        if self.pivots is None:
-            raise ValueError("only C3 has a basic solution")
-        t, q = self.fine_motion(x)
-        d = basic_determinant(dmc_kinematics(self.model, q).Ht_bm, self.pivots)
-        return t, d / d[0]
+        """C3: times (M,) [s] of :meth:`fine_motion` and :meth:`basic_det_ratio` there."""
+        return self.fine_motion(x)[0], self.basic_det_ratio(self._fine_kinematics(x).Ht_bm)
 
     def model_error(self, x: Array) -> float:
         """[rad] the largest difference of the optimizer's arm angles (its RK4 grid) from the
@@ -497,8 +510,7 @@ class Problem:
             1.0 + rate,
         ]
         if self.pivots is not None:  # C3: clear of the basic solution's singularities
-            det = basic_determinant(K.Ht_bm[:, 1:], self.pivots)
-            parts.append(det * self._det_scale - SIDE_MARGIN)
+            parts.append(self.basic_det_ratio(K.Ht_bm[:, 1:]) - SIDE_MARGIN)
         return obj, eq, np.concatenate(parts, axis=-1), q
 
     def _c1_with_jacobian(self, x: Array) -> Evaluation:
@@ -636,22 +648,14 @@ class Problem:
         d_ineq = np.vstack([-Jtau, Jtau, Jq, -Jq, -Jrate, Jrate])
         if self.pivots is not None:  # C3: clear of the basic solution's singularities
             cols = list(self.pivots)
-            Sp = Ht_bm[1:][:, :, cols]  # (N-1, 3, 3)
-            det = np.linalg.det(Sp)
-            # d det / d φ_j = det tr(S⁻¹ dS/dφ_j)
+            ratio = self.basic_det_ratio(Ht_bm[1:])
+            # d ratio / d φ_j = ratio tr(S⁻¹ dS/dφ_j), S = H̃_bm[:, pivots]
             dS = dHt[1:][:, :, cols, :]  # (N-1, 3, 3, 7)
-            ddet = det[:, None] * np.einsum("nij,njik->nk", np.linalg.inv(Sp), dS)
-            scale = self._det_scale
-            ineq = np.concatenate([ineq, det * scale - SIDE_MARGIN])
-            d_ineq = np.vstack([d_ineq, np.einsum("nk,nkx->nx", ddet * scale, S[1:])])
+            inv = np.linalg.inv(Ht_bm[1:][:, :, cols])
+            dratio = ratio[:, None] * np.einsum("nij,njik->nk", inv, dS)
+            ineq = np.concatenate([ineq, ratio - SIDE_MARGIN])
+            d_ineq = np.vstack([d_ineq, np.einsum("nk,nkx->nx", dratio, S[1:])])
         return Evaluation(obj, eq, ineq, d_obj, d_eq, d_ineq), q, S
-
-    @property
-    def _det_scale(self) -> float:
-        """1 / det of the basic solution's matrix at t_0 (C3): its rows are det(t) / det(t_0)."""
-        q0 = np.asarray(self.scenario.q0_arm, dtype=float)
-        assert self.pivots is not None
-        return 1.0 / float(basic_determinant(dmc_kinematics(self.model, q0).Ht_bm, self.pivots))
 
     def _rollout_sens(self, blocks: list[Array], t: Array) -> tuple[Array, Array]:
         """φ_m (len(t), 7) from eq. (3) by RK4 on grid t and its sensitivity (len(t), 7, nx)."""

@@ -223,12 +223,13 @@ def solve(
                 or exc.constraint == "singularity"  # a finer grid would step over it too
                 or steps >= MAX_OPT_REFINED
                 or _sampled_violation(prob.evaluate(x)) > PREVIEW_TOL
-                or prob.model_error(x) <= MODEL_TOL
             ):
+                raise
+            err = prob.model_error(x)
+            if err <= MODEL_TOL:
                 raise
             # feasible on the optimizer's grid, not in the converged motion: a finer grid, as
             # fine as RK4's error (~ h^4) says it needs to be
-            err = prob.model_error(x)
             factor = 2 ** int(np.clip(np.round(np.log2((err / MODEL_TOL) ** 0.25)), 1, 3))
             finer = min(factor * steps, MAX_OPT_REFINED)
             notes.append(

@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 
 from dmc.capture import FIXTURE_APPROACH_AXIS
 from dmc.collision import sphere_distances
-from dmc.dmc_maps import basic_determinant, wheel_rates_from_arm
+from dmc.dmc_maps import wheel_rates_from_arm
 from dmc.errors import InfeasiblePlanError
 from dmc.momentum import dmc_kinematics
 from dmc.planner.guess import clear_reach_configuration, smooth_step, track_path
@@ -68,16 +68,13 @@ SIDE_MARGIN = 0.01
 
 def same_side(prob: Problem) -> Callable[[Array], bool] | None:
     """C3: a test that arm angles (7,) lie on the start's side of the basic solution's
-    singular configurations (``dmc_maps.basic_determinant`` of the same sign, not near 0);
+    singular configurations (``Problem.basic_det_ratio`` positive, not near 0);
     None for the other cases."""
     if prob.pivots is None:
         return None
-    K = dmc_kinematics(prob.model, np.asarray(prob.scenario.q0_arm, dtype=float))
-    det0, piv = float(basic_determinant(K.Ht_bm, prob.pivots)), prob.pivots
 
     def ok(q: Array) -> bool:
-        det = float(basic_determinant(dmc_kinematics(prob.model, q).Ht_bm, piv))
-        return det / det0 > SIDE_MARGIN
+        return float(prob.basic_det_ratio(dmc_kinematics(prob.model, q).Ht_bm)) > SIDE_MARGIN
 
     return ok
 
