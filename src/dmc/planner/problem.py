@@ -358,7 +358,7 @@ class Problem:
         rate splines): the speed limits must hold between the output samples too (eq. (3)
         grows fast near a configuration where H̃_bm, or C3's pivot columns, is singular)."""
         t = self.fine_motion(x)[0]
-        blocks = self._blocks(self.full(np.asarray(x, dtype=float)))
+        blocks = self._blocks(x)
         B_t = self._basis_at(t)[0]
         if self.case == "C1":
             return B_t @ blocks[0]

@@ -192,8 +192,9 @@ def solve(
     The checks are made on the converged motion (``Problem.fine_motion``). When a run keeps
     every constraint at its own samples but that motion breaks one, the optimizer's RK4 grid
     was too coarse (C2-C4: eq. (3) changes fast near configurations where H̃_bm is nearly
-    singular): the problem is built again on a grid twice as fine and solved from the run's
-    x, up to ``MAX_OPT_REFINED`` steps.
+    singular): the problem is built again on a grid 2, 4 or 8 times as fine (as RK4's h⁴
+    error asks for, up to ``MAX_OPT_REFINED`` steps) and solved from the run's x, or from
+    the run's own start if x's motion on the finer grid is another one.
 
     Args:
         progress: called after every iteration; returning ``False`` cancels the solve
@@ -376,7 +377,7 @@ def _checked(
     )
     metrics = plan_metrics(problem.model, problem.scenario, traj, dense)
     try:
-        check_feasible(problem, traj, metrics, report, problem.fine_arm_rates(x), x)
+        check_feasible(problem, traj, metrics, report, x)
     except InfeasiblePlanError as exc:
         exc.x = np.array(x, dtype=float)
         raise
@@ -425,13 +426,13 @@ def check_feasible(
     traj: Trajectory,
     m: Metrics,
     report: SolverReport,
-    arm_rates: NDArray | None = None,
     x: NDArray | None = None,
 ) -> None:
     """Raise :class:`InfeasiblePlanError` naming the first constraint the trajectory breaks
-    (``m.min_clearance_*`` from the dense check; the arm's speed limits also on ``arm_rates``
-    (M, 7) [rad/s], the rates between the samples, when given; with the plan's ``x``, C3's
-    basic solution must stay away from its singular configurations)."""
+    (``m.min_clearance_*`` from the dense check). Given the plan's ``x``, also along its
+    converged motion (``Problem.fine_motion``, which includes the samples): the arm's speed
+    limits between the samples, and C3's basic solution clear of its singular
+    configurations."""
     s, model = problem.scenario, problem.model
     lo, hi = model.q_lower[model.arm], model.q_upper[model.arm]
     over = np.maximum(traj.q_arm - hi, lo - traj.q_arm)  # > 0 outside
@@ -476,7 +477,7 @@ def check_feasible(
                 f"there{across}; move the grasp point or use C1, C2 or C4{hint}",
                 report,
             )
-    fine = traj.dq_arm if arm_rates is None else np.vstack([traj.dq_arm, arm_rates])
+    fine = traj.dq_arm if x is None else problem.fine_arm_rates(x)
     for what, rates, limit in (
         ("arm_joint", fine, model.dq_max[model.arm]),
         ("rw_joint", traj.dq_rw, model.dq_max[model.wheels]),
