@@ -35,7 +35,7 @@ from app.sweep_panel import SweepPanel
 from app.tour import HOME_VIEW, Tour
 from dmc import PAPER_SCENARIO, ChaserModel, DmcError, InputError, Scenario, Trajectory
 from dmc.capture import target_motion
-from dmc.export import initial_guess_from_sidecar, scenario_from_sidecar
+from dmc.export import scenario_from_sidecar, warm_start_from_sidecar
 from dmc.planner.scenario import CASE_DESCRIPTIONS, check_scenario
 from dmc.replay import replay_html
 
@@ -73,7 +73,8 @@ class Session:
         self._shown_id = 0  # request id of the plan on screen
         self._last_live = 0.0
         self._drag_seen = -1e9  # [s] monotonic time of the last drag update of the gizmo
-        self._live_x: list | None = None  # the last live preview's iterate, if not shown
+        # the last live preview's iterate and Hessian factor ({"x", "hessian"}), if not shown
+        self._live_x: dict | None = None
         self.compare_rows: dict | None = None
         self.t = 0.0
         self.closed = False
@@ -224,9 +225,9 @@ class Session:
             self._quiet -= 1
         self.scene.set_target(np.array(s.target), move_gizmo=move_gizmo)
 
-    def apply_scenario(self, s: Scenario, initial_guess: list | None = None) -> None:
+    def apply_scenario(self, s: Scenario, initial_guess: dict | None = None) -> None:
         """Load a whole scenario (preset, upload, tour) and solve it; an uploaded file's
-        recorded solver start, if any, reproduces its plan exactly."""
+        recorded solver start ({"x", "hessian"}), if any, reproduces its plan exactly."""
         self.scenario = s
         self.write_inputs(s)
         self.last_input_at = time.perf_counter()
@@ -243,13 +244,13 @@ class Session:
         try:
             text = uploaded.content.decode("utf-8")
             s = scenario_from_sidecar(text)
-            x0 = initial_guess_from_sidecar(json.loads(text))
+            start = warm_start_from_sidecar(json.loads(text))
             check_inputs(input_values(s))
         except (InputError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             self._notify("Scenario not loaded", f"{uploaded.name}: {exc}", "red")
             return
         self._notify("Scenario loaded", uploaded.name, "green")
-        self.apply_scenario(s, None if x0 is None else x0.tolist())
+        self.apply_scenario(s, None if start is None else _warm_message(start.x, start.hessian))
 
     def _on_urdf_upload(self, uploaded: Any) -> None:
         """Load another chaser for this tab: refused (the robot kept) if it does not follow
@@ -291,10 +292,11 @@ class Session:
             self._debounce.trigger()
 
     def _submit(
-        self, scenario: Scenario | None = None, start: list | str | None = None, live: bool = False
+        self, scenario: Scenario | None = None, start: dict | str | None = None, live: bool = False
     ) -> None:
-        """Post a solve. ``start``: None warm-starts from the last plan of the same case,
-        "default" uses the default initial guess, a list is the solver's x0. ``live`` (a
+        """Post a solve. ``start``: None warm-starts from the last plan of the same case (its
+        x and SLSQP's Hessian factor), "default" uses the default initial guess, a dict
+        {"x", "hessian"} is the solver's start. ``live`` (a
         dragged gizmo): the running solve is not stopped, its plan still shows, no charts."""
         if self.closed:
             return
@@ -304,7 +306,7 @@ class Session:
             self.ui.input_msg.content = f"**Not solved:** {exc}"
             return
         self.ui.input_msg.content = ""
-        warm = start if isinstance(start, list) else None
+        warm = start if isinstance(start, dict) else None
         if (
             start is None
             and self.result is not None
@@ -313,7 +315,7 @@ class Session:
             and self.result["scenario"]["target_spin"] == list(s.target_spin)
             and self.result["scenario"]["match_orientation"] == s.match_orientation
         ):  # a warm start is for a small change: not for another tumble or capture rule
-            warm = self.result["x"]
+            warm = _warm_message(self.result["x"], self.result.get("hessian"))
             if live and self._live_x is not None:
                 warm = self._live_x  # the last preview's iterate, if it was not shown
         if not live:
@@ -421,7 +423,7 @@ class Session:
             # plan stays and the full solve on release has the last word; the next preview
             # goes on from where this one stopped (nearer the hand than the plan on screen)
             if msg.get("x") is not None:
-                self._live_x = msg["x"]
+                self._live_x = _warm_message(msg["x"], msg.get("hessian"))
             self.ui.status.content = (
                 "**Live preview:** no plan here within a preview's iterations; the last plan "
                 "stays on screen, and the grasp point is solved in full when you let go."
@@ -529,6 +531,7 @@ class Session:
             body = {
                 "scenario": self.result["scenario"],
                 "initial_guess": self.result["sidecar"]["initial_guess"],
+                "initial_hessian": self.result["sidecar"].get("initial_hessian"),
             }
             data = json.dumps(body, indent=2).encode()
         self.client.send_file_download(name, data, save_immediately=True)
@@ -673,3 +676,9 @@ class Session:
 def _chaser_text(model: ChaserModel) -> str:
     """The Scenario folder's line saying which robot the tab plans for."""
     return f"<small>Chaser: {Path(model.urdf_path).name} (SHA-256 {model.urdf_sha256[:12]})</small>"
+
+
+def _warm_message(x: Any, hessian: Any) -> dict:
+    """A solve request's warm start: x and SLSQP's Hessian factor (lists; None: unknown)."""
+    as_list = lambda a: None if a is None else np.asarray(a, dtype=float).tolist()  # noqa: E731
+    return {"x": as_list(x), "hessian": as_list(hessian)}

@@ -34,8 +34,6 @@ def answer(msg: Message, send: Callable[[Message], None], wanted: Callable[[], b
     import json
     import os
 
-    import numpy as np
-
     from dmc import CancelledError, DmcError, InfeasiblePlanError, InputError, Scenario, plan
     from dmc.charts import all_figures
     from dmc.collision import clearance_by, collision_model, trajectory_distances
@@ -46,7 +44,7 @@ def answer(msg: Message, send: Callable[[Message], None], wanted: Callable[[], b
     model = worker_model(msg.get("urdf"), msg.get("urdf_name") or "chaser.urdf")
     kind, rid = msg.get("type"), msg.get("id")
 
-    def solve_one(sc: dict, warm: list | None, want_figures: bool, live: bool = False) -> Message:
+    def solve_one(sc: dict, warm: Any, want_figures: bool, live: bool = False) -> Message:
         t0 = time.perf_counter()
 
         def progress(p) -> bool:
@@ -63,7 +61,7 @@ def answer(msg: Message, send: Callable[[Message], None], wanted: Callable[[], b
             return wanted()
 
         scenario = Scenario.from_dict(sc)
-        x0 = None if warm is None else np.asarray(warm, dtype=float)
+        x0 = warm_start(warm)
         if live:  # a preview while the gizmo moves: the first feasible warm iterate, no retries
             res = plan(
                 model, scenario, warm_start=x0, progress=progress, maxiter=LIVE_MAXITER,
@@ -80,6 +78,7 @@ def answer(msg: Message, send: Callable[[Message], None], wanted: Callable[[], b
             "metrics": res.metrics.to_dict(),
             "report": res.report.to_dict(),
             "x": res.x.tolist(),
+            "hessian": None if res.hessian is None else res.hessian.tolist(),
             "pivots": None if res.pivots is None else list(res.pivots),
             "sidecar": sidecar(res, model),
             # least distance of each body at each sample (the scene tints links by it)
@@ -149,6 +148,9 @@ def answer(msg: Message, send: Callable[[Message], None], wanted: Callable[[], b
                 "message": str(e),
                 # a live preview's last iterate: the next preview starts from it
                 "x": e.x.tolist() if e.x is not None and msg.get("live") else None,
+                "hessian": (
+                    e.hessian.tolist() if e.hessian is not None and msg.get("live") else None
+                ),
             }
         )
     except InputError as e:
@@ -246,3 +248,21 @@ class SolveWorker:
     def close(self) -> None:
         self._channel.close()
         self._pool.close()
+
+
+def warm_start(warm: Any) -> Any:
+    """A request's warm start (a ``dmc.WarmStart`` or None) from None, the solver's x (a
+    list), or {"x": list, "hessian": list or None} (SLSQP's Hessian factor at x, from the
+    plan it came from)."""
+    import numpy as np
+
+    from dmc import WarmStart
+
+    if warm is None:
+        return None
+    if isinstance(warm, dict):
+        h = warm.get("hessian")
+        return WarmStart(
+            np.asarray(warm["x"], dtype=float), None if h is None else np.asarray(h, dtype=float)
+        )
+    return WarmStart(np.asarray(warm, dtype=float))

@@ -57,7 +57,7 @@ def main() -> None:
                 moved = tuple(float(x) for x in np.array(sc.target) + rng.uniform(-0.02, 0.02, 3))
                 t0 = time.perf_counter()
                 try:
-                    plan(model, sc.with_(target=moved), warm_start=res.x)
+                    plan(model, sc.with_(target=moved), warm_start=res.warm_start)
                     warm.append(time.perf_counter() - t0)
                 except DmcError as exc:
                     notes.append(f"{name} {case} warm: {exc}")

@@ -66,7 +66,7 @@ def main() -> None:
             target = tuple(np.array(s.target) + rng.uniform(-0.02, 0.02, 3))
             t0 = time.perf_counter()
             try:
-                w = plan(model, s.with_(target=target), warm_start=res.x)
+                w = plan(model, s.with_(target=target), warm_start=res.warm_start)
             except InfeasiblePlanError:
                 failed += 1
                 continue

@@ -212,22 +212,19 @@ def test_a_run_that_leaves_the_constraints_returns_its_best_feasible_iterate(
     returns a point far off the target."""
     import importlib
 
-    from scipy.optimize import OptimizeResult
+    from dmc.planner.slsqp import SlsqpResult
 
     solve_mod = importlib.import_module("dmc.planner.solve")  # the module, not the function
 
     good = paper_plans["C1"]
 
-    def stand_in(fun, x0, callback=None, **kw):
+    def stand_in(fun, grad, eq, ineq, x0, bounds, maxiter, ftol, callback=None, hessian=None):
         callback(good.x.copy())  # an iterate that keeps every constraint
         bad = good.x * 0.5  # stops halfway: the end effector far from the grasp point
         callback(bad)
-        return OptimizeResult(
-            x=bad, nit=2, nfev=2, njev=2, status=9, success=False,
-            message="Iteration limit reached",
-        )  # fmt: skip
+        return SlsqpResult(bad, fun(bad), 2, 2, 2, 9, "Iteration limit reached", False, None)
 
-    monkeypatch.setattr(solve_mod, "minimize", stand_in)
+    monkeypatch.setattr(solve_mod, "run_slsqp", stand_in)
     prob = build_problem(model, good.scenario)
     res = solve_mod.solve(prob)
     np.testing.assert_array_equal(res.x, good.x)
@@ -371,9 +368,10 @@ def test_c3_keeps_clear_of_a_singular_configuration_on_its_way(variant_models):
     three joints on the start's side of the basic solution's singular configurations, but
     earlier versions' plan came within 0.1 % of one or crossed it (its determinant, relative
     to the start, in the converged motion). With the determinant constrained at the
-    optimizer's samples the plan goes around: an independent 4x finer RK4 (dmc.rollout) agrees with it to
-    1e-6 rad and reaches the grasp point within 1 mm, the determinant from the link-by-link
-    momentum matrices keeps its sign all the way, and the joints keep their speed limits."""
+    optimizer's samples the plan goes around: an independent 4x finer RK4 (dmc.rollout)
+    agrees with it to 1e-6 rad and reaches the grasp point within 1 mm, the determinant from
+    the link-by-link momentum matrices keeps its sign all the way, and the joints keep their
+    speed limits."""
     from dmc.chaser_variants import VARIANTS
 
     v = next(v for v in VARIANTS if v.name == "corner_mount")

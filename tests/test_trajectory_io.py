@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from dmc import TrajectoryFileError, read_trajectory
+from dmc import InputError, TrajectoryFileError, read_trajectory
 from dmc.export import save_plan, scenario_from_sidecar
 from dmc.rotations import matrix_from_wxyz, wxyz_from_matrix
 from dmc.trajectory import COLUMNS, Trajectory, parse_trajectory_csv
@@ -116,18 +116,40 @@ def test_scenario_json_errors():
         scenario_from_sidecar({"tau_max": "high"})
 
 
-def test_sidecar_repeats_a_warm_started_plan_exactly(model, paper_plans):
-    """A run can be repeated from its sidecar, warm-started ones included."""
+@pytest.mark.parametrize("case", ["C1", "C2"])
+def test_sidecar_repeats_a_warm_started_plan_exactly(model, paper_plans, case):
+    """A run can be repeated from its sidecar, warm-started ones (from x and SLSQP's Hessian
+    factor) included."""
     from dmc import plan
-    from dmc.export import initial_guess_from_sidecar, sidecar
+    from dmc.export import sidecar, warm_start_from_sidecar
 
-    moved = paper_plans["C1"].scenario.with_(target=(1.81, -1.8, 1.69))
-    first = plan(model, moved, warm_start=paper_plans["C1"].x)
+    base = paper_plans[case]
+    moved = base.scenario.with_(target=tuple(np.add(base.scenario.target, [0.01, 0.0, 0.01])))
+    first = plan(model, moved, warm_start=base.warm_start)
     side = json.loads(json.dumps(sidecar(first)))
     assert side["initial_guess"] is not None
-    again = plan(model, scenario_from_sidecar(side), warm_start=initial_guess_from_sidecar(side))
+    if base.hessian is not None:
+        np.testing.assert_array_equal(side["initial_hessian"], base.hessian)
+    again = plan(model, scenario_from_sidecar(side), warm_start=warm_start_from_sidecar(side))
     np.testing.assert_array_equal(again.trajectory.table(), first.trajectory.table())
-    cold = sidecar(paper_plans["C1"])
-    assert cold["initial_guess"] is None
-    again = plan(model, scenario_from_sidecar(cold), warm_start=initial_guess_from_sidecar(cold))
-    np.testing.assert_array_equal(again.trajectory.table(), paper_plans["C1"].trajectory.table())
+    cold = sidecar(base)
+    assert cold["initial_guess"] is None and cold["initial_hessian"] is None
+    again = plan(model, scenario_from_sidecar(cold), warm_start=warm_start_from_sidecar(cold))
+    np.testing.assert_array_equal(again.trajectory.table(), base.trajectory.table())
+
+
+def test_a_malformed_recorded_hessian_is_refused_by_name():
+    from dmc.export import warm_start_from_sidecar
+
+    x0 = [0.1, 0.2, 0.3]
+    ok = warm_start_from_sidecar({"initial_guess": x0, "initial_hessian": [1, 0, 0, 1, 0, 1]})
+    assert ok is not None and ok.hessian is not None
+    assert warm_start_from_sidecar({"initial_guess": x0}).hessian is None
+    for bad, why in (
+        ([1.0, 0.0, 1.0], "expected 6 numbers"),
+        ([1, 0, 0, -1, 0, 1], "positive diagonal"),
+        ([1, 0, 0, "a", 0, 1], "finite numbers"),
+        ([1, 0, 0, float("nan"), 0, 1], "finite numbers"),
+    ):
+        with pytest.raises(InputError, match=f"initial_hessian.*{why}"):
+            warm_start_from_sidecar({"initial_guess": x0, "initial_hessian": bad})

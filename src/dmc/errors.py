@@ -54,6 +54,7 @@ class InfeasiblePlanError(PlanningError):
         report: the solver report of the best attempt (or ``None`` if decided before solving).
         x: the solver's last iterate (its scaled control points), or ``None``: a start for a
             next attempt at a nearby request (the dashboard's live re-planning uses it).
+        hessian: SLSQP's packed Hessian factor at x (``dmc.planner.slsqp``), or ``None``.
     """
 
     def __init__(
@@ -68,6 +69,7 @@ class InfeasiblePlanError(PlanningError):
         self.constraint = constraint
         self.violation = float(violation)
         self.x = x
+        self.hessian: Any = None
 
 
 class CancelledError(DmcError):

@@ -15,7 +15,8 @@ from dmc.capture import EE_APPROACH_AXIS, target_motion
 from dmc.errors import InputError
 from dmc.model import ChaserModel
 from dmc.planner.scenario import Scenario
-from dmc.planner.solve import PlanResult
+from dmc.planner.slsqp import packed_size, usable_hessian
+from dmc.planner.solve import PlanResult, WarmStart
 from dmc.trajectory import write_trajectory
 
 
@@ -30,9 +31,15 @@ def sidecar(result: PlanResult, model: ChaserModel | None = None) -> dict[str, A
         "metrics": result.metrics.to_dict(),
         "target_body": result.scenario.target_body.to_list(),
         "c3_pivot_joints": None if result.pivots is None else [p + 1 for p in result.pivots],
-        # the solver's start when it was warm-started (null: the default initial guess); with
-        # it, solving the scenario again gives this plan exactly
+        # the solver's start when it was warm-started (null: the default initial guess), and
+        # the Hessian factor it started from (null: the identity); with them, solving the
+        # scenario again gives this plan exactly
         "initial_guess": result.x0.tolist() if result.report.warm_started else None,
+        "initial_hessian": (
+            result.hessian0.tolist()
+            if result.report.warm_started and result.hessian0 is not None
+            else None
+        ),
         "units": "SI: m, s, kg, rad, N m; inertial frame = base frame at t = 0",
         "capture": capture_block(result),
     }
@@ -67,12 +74,35 @@ def save_plan(path: str | Path, result: PlanResult, model: ChaserModel | None = 
 
 def initial_guess_from_sidecar(data: dict[str, Any]) -> np.ndarray | None:
     """The recorded solver start of a sidecar or scenario file (None: the default guess)."""
-    x0 = data.get("initial_guess") if isinstance(data, dict) else None
+    return _finite_list(data, "initial_guess")
+
+
+def warm_start_from_sidecar(data: dict[str, Any]) -> WarmStart | None:
+    """The recorded solver start with its Hessian factor (``initial_hessian``, when it has
+    one that fits x), or None: the default guess."""
+    x0 = initial_guess_from_sidecar(data)
     if x0 is None:
         return None
-    a = np.asarray(x0, dtype=float) if isinstance(x0, list) else np.array([np.nan])
+    h = _finite_list(data, "initial_hessian")
+    if h is not None and not usable_hessian(h, len(x0)):
+        raise InputError(
+            "initial_hessian",
+            f"expected {packed_size(len(x0))} numbers (the packed LDLᵀ factor for "
+            f"{len(x0)} variables, positive diagonal) or null, got {len(h)} numbers",
+        )
+    return WarmStart(x0, h)
+
+
+def _finite_list(data: dict[str, Any], key: str) -> np.ndarray | None:
+    v = data.get(key) if isinstance(data, dict) else None
+    if v is None:
+        return None
+    try:
+        a = np.asarray(v, dtype=float) if isinstance(v, list) else np.array([np.nan])
+    except (TypeError, ValueError):
+        a = np.array([np.nan])
     if a.ndim != 1 or not np.all(np.isfinite(a)):
-        raise InputError("initial_guess", "expected a list of finite numbers or null")
+        raise InputError(key, "expected a list of finite numbers or null")
     return a
 
 

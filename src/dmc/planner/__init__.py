@@ -2,7 +2,7 @@
 
 from dmc.planner.problem import Evaluation, Problem, build_problem
 from dmc.planner.scenario import CASES, LIMITS, PAPER_SCENARIO, Scenario, check_scenario
-from dmc.planner.solve import PlanResult, Progress, SolverReport, plan, solve
+from dmc.planner.solve import PlanResult, Progress, SolverReport, WarmStart, plan, solve
 
 __all__ = [
     "CASES",
@@ -14,6 +14,7 @@ __all__ = [
     "Progress",
     "Scenario",
     "SolverReport",
+    "WarmStart",
     "build_problem",
     "check_scenario",
     "plan",

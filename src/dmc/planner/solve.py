@@ -32,7 +32,6 @@ from typing import NamedTuple, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import minimize
 from threadpoolctl import ThreadpoolController
 
 from dmc.capture import ANG_RATE_TOL, AXIS_TOL_DEG
@@ -42,6 +41,7 @@ from dmc.metrics import Metrics, plan_metrics
 from dmc.planner.problem import Evaluation, Problem
 from dmc.planner.scenario import Scenario
 from dmc.planner.screening import limit_thresholds, screen_items, screen_limits
+from dmc.planner.slsqp import run_slsqp
 from dmc.trajectory import Trajectory
 
 POS_TOL = 1e-3  # [m] eq. (5)
@@ -153,7 +153,12 @@ class PlanResult(NamedTuple):
         report: the solver report; x: the solution (warm start for the next solve);
         pivots: joints that move in C3 (0-based), else None;
         x0: where the solver started. The path-length optimum is flat, so the plan depends on
-        it: a warm-started plan is repeated exactly only from the same x0 (the sidecar keeps it).
+        it: a warm-started plan is repeated exactly only from the same x0 and hessian0 (the
+        sidecar keeps both).
+        hessian: SLSQP's quasi-Newton Hessian of the Lagrangian at x, as its packed LDLᵀ
+            factor (``dmc.planner.slsqp``; None if SciPy's internals did not allow reading
+            it): with x, the start of the next solve (:attr:`warm_start`).
+        hessian0: the factor the solver started from (None: the identity).
     """
 
     scenario: Scenario
@@ -163,6 +168,23 @@ class PlanResult(NamedTuple):
     x: NDArray[np.floating]
     pivots: tuple[int, int, int] | None
     x0: NDArray[np.floating]
+    hessian: NDArray[np.floating] | None = None
+    hessian0: NDArray[np.floating] | None = None
+
+    @property
+    def warm_start(self) -> WarmStart:
+        """This plan as the start of a re-solve after a small change of the request."""
+        return WarmStart(self.x, self.hessian)
+
+
+class WarmStart(NamedTuple):
+    """Where a re-solve starts: a previous solution's x and, if known, SLSQP's Hessian factor
+    there (``PlanResult.hessian``). Without the Hessian SLSQP starts from the identity and
+    learns the curvature again (measured on the paper's C2 after a 2 cm move of the grasp
+    point: 46-85 iterations, against 11-16 with it)."""
+
+    x: NDArray[np.floating]
+    hessian: NDArray[np.floating] | None = None
 
 
 def _violation(eq: NDArray, ineq: NDArray) -> float:
@@ -186,6 +208,7 @@ def solve(
     warm_started: bool = False,
     t_start: float | None = None,
     until_feasible: bool = False,
+    hessian: NDArray | None = None,
 ) -> PlanResult:
     """Run SLSQP with exact gradients from ``problem.x0``; verify; return the plan.
 
@@ -205,6 +228,10 @@ def solve(
         until_feasible: a preview (the dashboard's live re-planning): stop at the first
             iterate that keeps every sampled constraint (within ``PREVIEW_TOL``) instead of
             going on to shorten the path; the checks below are the same.
+        hessian: SLSQP's packed Hessian factor to start from (``PlanResult.hessian`` of the
+            solve x0 came from; None or unusable: the identity). Every further run of this
+            solve (the re-runs after the dense check, a finer grid) goes on from the last
+            run's factor.
     Raises:
         InfeasiblePlanError: no plan meets the constraints (see module docstring).
         CancelledError: the progress callback asked to stop.
@@ -212,10 +239,10 @@ def solve(
     from dmc.planner.problem import build_problem
 
     t0 = time.perf_counter() if t_start is None else t_start
-    prob, notes = problem, []
+    prob, notes, hessian0 = problem, [], hessian
     while True:
         try:
-            res = _solve_on_grid(prob, progress, maxiter, warm_started, t0, until_feasible)
+            res = _solve_on_grid(prob, progress, maxiter, warm_started, t0, until_feasible, hessian)
         except InfeasiblePlanError as exc:
             x, steps = exc.x, len(prob.t_opt) - 1
             if (
@@ -240,18 +267,23 @@ def solve(
             again = build_problem(
                 prob.model, prob.scenario, x, reach_hint=prob.q_reach, opt_steps=finer
             )
+            hessian = exc.hessian  # the variables are the same
             if _sampled_violation(again.evaluate(x)) > UNCONVERGED:
                 # x's motion on the finer grid is another one (it went past a configuration
                 # where eq. (3) is singular): start where this solve started
                 again = build_problem(
                     prob.model, prob.scenario, prob.x0, reach_hint=prob.q_reach, opt_steps=finer
                 )
+                hessian = None
             prob, warm_started = again, True
             continue
         if not notes:
             return res
         message = "; ".join([res.report.message.strip(), *notes])
-        return res._replace(report=res.report._replace(message=message))
+        # the start recorded is this solve's own (the sidecar repeats the plan from it)
+        return res._replace(
+            report=res.report._replace(message=message), x0=problem.x0, hessian0=hessian0
+        )
 
 
 def _solve_on_grid(
@@ -261,6 +293,7 @@ def _solve_on_grid(
     warm_started: bool,
     t0: float,
     until_feasible: bool,
+    hessian: NDArray | None,
 ) -> PlanResult:
     """One solve on the problem's own grid (see :func:`solve`)."""
     it = [0]
@@ -292,39 +325,19 @@ def _solve_on_grid(
         assert d is not None
         return d
 
-    cons = [
-        {
-            "type": "eq",
-            "fun": lambda x: problem.evaluate(x).eq,
-            "jac": lambda x: problem.evaluate(x, True).d_eq,
-        },
-        {
-            "type": "ineq",
-            "fun": lambda x: problem.evaluate(x).ineq,
-            "jac": lambda x: problem.evaluate(x, True).d_ineq,
-        },
-    ]
+    eq = (lambda x: problem.evaluate(x).eq, lambda x: problem.evaluate(x, True).d_eq)
+    ineq = (lambda x: problem.evaluate(x).ineq, lambda x: problem.evaluate(x, True).d_ineq)
     x = np.asarray(problem.x0, dtype=float)
+    hessian0, h = hessian, hessian
     nit = nfev = njev = 0
     for _ in range(MAX_ROUNDS):
         stopped[0] = False
         best[:] = [None, np.inf]
-        res = minimize(
-            fun,
-            x,
-            jac=grad,
-            method="SLSQP",
-            bounds=problem.bounds(),
-            constraints=cons,
-            callback=cb,
-            options={"maxiter": maxiter, "ftol": FTOL},
+        res = run_slsqp(
+            fun, grad, eq, ineq, x, problem.bounds(), maxiter, FTOL, callback=cb, hessian=h
         )
-        x = np.asarray(res.x)
-        nit, nfev, njev = (
-            nit + int(res.nit),
-            nfev + int(res.nfev),
-            njev + int(getattr(res, "njev", 0)),
-        )
+        x, h = res.x, res.hessian  # a re-run goes on with the curvature learnt so far
+        nit, nfev, njev = nit + res.nit, nfev + res.nfev, njev + res.njev
         dense = dense_clearance(problem, x)
         ev_x = problem.evaluate(x)
         if _violation(ev_x.eq, ev_x.ineq) > UNCONVERGED:
@@ -333,9 +346,13 @@ def _solve_on_grid(
             break
     message = PREVIEW_MESSAGE if stopped[0] else str(res.message)
     counts = (nit, nfev, njev)
+    hessians = (h, hessian0)
     try:
-        return _checked(problem, x, dense, res, message, counts, t0, warm_started, stopped[0])
+        return _checked(
+            problem, x, dense, res, message, counts, t0, warm_started, stopped[0], hessians
+        )
     except InfeasiblePlanError as exc:
+        exc.hessian = h
         earlier = best[0]
         if earlier is None or np.array_equal(earlier, x):
             raise
@@ -345,7 +362,7 @@ def _solve_on_grid(
     try:
         return _checked(
             problem, earlier, dense_clearance(problem, earlier), res, message, counts, t0,
-            warm_started, False,
+            warm_started, False, hessians,
         )  # fmt: skip
     except InfeasiblePlanError:
         raise last_error from None  # what the last iterate breaks (and it, to go on from)
@@ -361,8 +378,10 @@ def _checked(
     t0: float,
     warm_started: bool,
     stopped: bool,
+    hessians: tuple[NDArray | None, NDArray | None],
 ) -> PlanResult:
-    """The plan of x with its report, if it passes :func:`check_feasible` (which raises)."""
+    """The plan of x with its report, if it passes :func:`check_feasible` (which raises).
+    ``hessians``: SLSQP's last factor and the one it started from."""
     ev = problem.evaluate(x)
     traj = problem.trajectory(x)
     report = SolverReport(
@@ -381,7 +400,9 @@ def _checked(
     except InfeasiblePlanError as exc:
         exc.x = np.array(x, dtype=float)
         raise
-    return PlanResult(problem.scenario, traj, metrics, report, x, problem.pivots, problem.x0)
+    return PlanResult(
+        problem.scenario, traj, metrics, report, x, problem.pivots, problem.x0, *hessians
+    )
 
 
 def dense_clearance(problem: Problem, x: NDArray) -> Clearance:
@@ -553,11 +574,14 @@ def check_feasible(
 def plan(
     model,
     scenario: Scenario,
-    warm_start: NDArray | None = None,
+    warm_start: NDArray | WarmStart | None = None,
     fallback: bool = True,
     **kw,
 ) -> PlanResult:
     """Build and solve in one call (``build_problem`` then :func:`solve`).
+
+    ``warm_start``: a previous plan's :attr:`PlanResult.warm_start` (its x and SLSQP's
+    Hessian there), or its x alone (SLSQP then starts from the identity).
 
     An infeasibility found by solving is not the last word until the other starts an expert
     would try have failed too: a warm start that leads nowhere is followed by the case's own
@@ -570,8 +594,13 @@ def plan(
     from dmc.planner.problem import build_problem
 
     t0 = time.perf_counter()
+    if isinstance(warm_start, WarmStart):
+        warm_start, hessian = warm_start.x, warm_start.hessian
+    else:
+        hessian = None
     prob = build_problem(model, scenario, warm_start)
     warm = warm_start is not None and len(prob.x0) == len(warm_start)
+    kw["hessian"] = hessian if warm else None
     if not fallback:
         return solve(prob, warm_started=warm, t_start=t0, **kw)
     first: InfeasiblePlanError | None = None
@@ -583,6 +612,7 @@ def plan(
         except InfeasiblePlanError:
             tried.append("the previous plan")
         prob = build_problem(model, scenario)
+    kw["hessian"] = None  # the other starts learn their own curvature
     try:
         return solve(prob, t_start=t0, **kw)
     except InfeasiblePlanError as exc:

@@ -13,8 +13,6 @@ import time
 from functools import lru_cache
 from typing import Any
 
-import numpy as np
-
 from dmc.errors import DmcError, InfeasiblePlanError, InputError
 from dmc.model import ChaserModel
 from dmc.planner.solve import plan
@@ -56,7 +54,8 @@ def warm_up(urdf: str | None = None, name: str = "chaser.urdf") -> float:
 
 
 def solve_row(model: ChaserModel, spec: SweepSpec, row: int, warm: Any = None) -> tuple[dict, Any]:
-    """One row: (its record, the solution x to warm-start a neighbour, or None)."""
+    """One row: (its record, its plan's ``WarmStart`` (x and SLSQP's Hessian factor) to
+    warm-start a neighbour, or None)."""
     point = spec.point(row)
     rec: dict[str, Any] = {"row": row, **point}
     rec.update(
@@ -84,7 +83,7 @@ def solve_row(model: ChaserModel, spec: SweepSpec, row: int, warm: Any = None) -
         rec.update(status="solved", iterations=res.report.iterations)
         rec["warm_started"] = bool(res.report.warm_started)
         rec.update({k: float(getattr(m, k)) for k in METRICS})
-        x = res.x
+        x = res.warm_start
     rec["solve_s"] = time.perf_counter() - t0
     return rec, x
 
@@ -106,5 +105,5 @@ def solve_batch(
         rec, x = solve_row(model, spec, r, warm)
         out.append(rec)
         if x is not None:
-            warm = np.asarray(x)
+            warm = x
     return out
