@@ -341,22 +341,33 @@ def test_c3_across_a_singular_configuration_is_refused(variant_models):
     assert plan(m, s.with_(case="C4")).metrics.final_position_error_m < 1e-3
 
 
-def test_a_plan_on_too_coarse_a_grid_is_solved_again_finer(model):
-    """With 11 samples (10 RK4 steps on the optimizer's grid) C3's flyable plan keeps every
-    constraint on that grid, but not in the motion eq. (3) really gives its wheel rates; the
-    planner solves it again on a finer grid. What it returns is that motion: an independent
-    RK4 (dmc.rollout) 4x finer agrees to 1e-6 rad and reaches the grasp point within 1 mm,
-    inside the joint limits and the speed limits."""
-    s = PAPER_SCENARIO.with_(case="C3", n_samples=11)
+@pytest.mark.parametrize(
+    "case, n_samples, remedy",
+    [
+        ("C3", 11, "final state corrected by the converged motion"),
+        ("C2", 26, "re-solved on 200 RK4 steps"),
+    ],
+)
+def test_a_plan_on_too_coarse_a_grid_is_solved_again(model, case, n_samples, remedy):
+    """On a coarse optimizer grid (n_samples - 1 RK4 steps) a plan can keep every constraint
+    on that grid but not in the motion eq. (3) really gives its wheel rates. C3 on 10 steps
+    misses the grasp point by 1.1 mm in that motion, with the arm angles close to it: the
+    optimizer's final-state rows are corrected by the difference and solved again. C2 on 25
+    steps is 0.075 rad off: it is solved again on a finer grid. Either way, what comes back is
+    the converged motion: an independent RK4 (dmc.rollout) on 4000 steps agrees to 1e-6 rad
+    and reaches the grasp point within 1 mm, inside the joint limits and the speed limits."""
+    s = PAPER_SCENARIO.with_(case=case, n_samples=n_samples)
     res = plan(model, s)
-    assert "re-solved on" in res.report.message
+    assert remedy in res.report.message
     prob = build_problem(model, s)
     (u_fn,) = prob.rate_functions(res.x)
-    t = np.linspace(0.0, s.t_f, 1601)  # 160 steps per output interval
+    k = 4000 // (n_samples - 1)  # 4000 RK4 steps in all: 20 per step of the finest grid tried
+    t = np.linspace(0.0, s.t_f, (n_samples - 1) * k + 1)
+    inverse = "basic" if case == "C3" else "pinv"
     ref = rollout_wheel_rates(
-        model, t, np.array(s.q0_arm), np.zeros(3), u_fn, "basic", None, res.pivots
+        model, t, np.array(s.q0_arm), np.zeros(3), u_fn, inverse, None, res.pivots
     )
-    assert np.abs(res.trajectory.q_arm - ref.q_arm[::160]).max() < 1e-6
+    assert np.abs(res.trajectory.q_arm - ref.q_arm[::k]).max() < 1e-6
     assert np.linalg.norm(ref.ee_pos[-1] - np.asarray(s.target)) < 1e-3
     lo, hi = model.q_lower[model.arm], model.q_upper[model.arm]
     assert np.all(ref.q_arm >= lo - 1e-9) and np.all(ref.q_arm <= hi + 1e-9)

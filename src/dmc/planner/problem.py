@@ -137,6 +137,10 @@ class Problem:
         frozen: C1 only: arm joints held still (their rate profiles are bounded to 0).
         limit_rows: which joint-limit and speed rows SLSQP sees (None: all); the others are
             far from their limits along the motion (``screen_limits``) and checked after.
+        eq_bias: added to the equality rows SLSQP sees (C2-C4; None: nothing): the converged
+            motion's final-state rows minus the optimizer grid's, at the last solution (a
+            defect correction: ``solve`` sets it when only the final state misses in the
+            converged motion, see :meth:`converged_eq`).
     """
 
     model: ChaserModel
@@ -158,6 +162,7 @@ class Problem:
     clearance_pad: float = 1e-3
     frozen: tuple[int, ...] = ()
     limit_rows: Array | None = None
+    eq_bias: Array | None = None
     _memo: dict = field(default_factory=dict, repr=False)  # last evaluations, by x
     _basis_memo: dict = field(default_factory=dict, repr=False)  # basis matrices, by grid
 
@@ -296,6 +301,8 @@ class Problem:
             ev = Evaluation(float(obj[0]), eq[0], ineq[0])
             q = qr[0]
         ev = ev._replace(limits=ev.ineq)
+        if self.eq_bias is not None:
+            ev = ev._replace(eq=ev.eq + self.eq_bias)
         if self.limit_rows is not None:
             keep = self.limit_rows
             ev = ev._replace(
@@ -380,6 +387,20 @@ class Problem:
     def pivot_determinants(self, x: Array) -> tuple[Array, Array]:
         """C3: times (M,) [s] of :meth:`fine_motion` and :meth:`basic_det_ratio` there."""
         return self.fine_motion(x)[0], self.basic_det_ratio(self._fine_kinematics(x).Ht_bm)
+
+    def converged_eq(self, x: Array) -> Array:
+        """The equality rows (eqs. (5), (6), and the capture orientation's) of the converged
+        motion (:meth:`fine_motion`) of x, in the units of :class:`Evaluation`'s ``eq``: what
+        the optimizer's rows (on its coarser grid, without ``eq_bias``) approximate."""
+        s = self.scenario
+        K = self._fine_kinematics(x)
+        q_f, dq_f = self.fine_motion(x)[1][-1], self.fine_arm_rates(x)[-1]
+        p_f = K.ee_position(self.r_g0)[-1]
+        v_f = K.J_star[-1] @ dq_f
+        eq = np.concatenate([p_f - np.asarray(s.target), (v_f - self.v_capture) * VEL_SCALE])
+        if s.match_orientation:
+            eq = np.concatenate([eq, self.capture_rows(q_f, dq_f)[0]])
+        return eq
 
     def model_error(self, x: Array) -> float:
         """[rad] the largest difference of the optimizer's arm angles (its RK4 grid) from the

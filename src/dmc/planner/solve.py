@@ -28,6 +28,7 @@ from __future__ import annotations
 import functools
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from typing import NamedTuple, TypeVar
 
 import numpy as np
@@ -67,6 +68,17 @@ UNCONVERGED = 1e-2
 #: [rad] a plan that fails the checks only in the converged motion, while the optimizer's arm
 #: angles differ from it by more than this, is re-solved on a grid fine enough for this error
 MODEL_TOL = 1e-5
+#: checks of the final state (eqs. (5), (6), the capture orientation) that a run may meet on
+#: its own grid and miss in the converged motion; corrected up to MAX_CORRECTIONS times
+#: before the grid is refined (measured on the paper's C2 after 2 cm moves: 3 of 10 warm
+#: re-solves missed the grasp point by 1.0-2.7 mm, and each re-solve on 400 RK4 steps took
+#: 0.4-3.3 s)
+FINAL_STATE = ("reach", "final_velocity", "orientation")
+MAX_CORRECTIONS = 2
+#: [rad] ... while the optimizer's arm angles are within this of the converged ones: the
+#: grid is then fine enough for its sensitivities to steer the corrected rows (C2 on 50 RK4
+#: steps, 0.15 rad off and 69 mm from the grasp point, corrected, went elsewhere)
+CORRECTABLE_RAD = 1e-2
 MAX_OPT_REFINED = 800  # RK4 steps: the finest optimizer grid tried
 #: C3's basic-solution determinant (relative to t_0) must stay above this along the motion
 SINGULAR_TOL = 1e-3
@@ -124,7 +136,8 @@ class SolverReport(NamedTuple):
     Attributes:
         success: SLSQP's own verdict.
         status: its exit code; message: its text.
-        iterations, n_evaluations, n_gradients: counts.
+        iterations, n_evaluations, n_gradients: counts, over every run of the solve (its
+            re-runs and corrections included).
         solve_s: [s] wall time of build + solve.
         objective: final Υ_ε [m]; max_violation: as in :class:`Progress`.
         warm_started: whether x0 came from a previous solution.
@@ -239,12 +252,16 @@ def solve(
     from dmc.planner.problem import build_problem
 
     t0 = time.perf_counter() if t_start is None else t_start
-    prob, notes, hessian0 = problem, [], hessian
+    prob, notes, hessian0, corrected = problem, [], hessian, 0
+    warm0, spent = warm_started, np.zeros(3, dtype=int)  # the runs' counts before the last
     while True:
         try:
             res = _solve_on_grid(prob, progress, maxiter, warm_started, t0, until_feasible, hessian)
         except InfeasiblePlanError as exc:
             x, steps = exc.x, len(prob.t_opt) - 1
+            if exc.report is not None:
+                r = exc.report
+                spent += (r.iterations, r.n_evaluations, r.n_gradients)
             if (
                 x is None
                 or prob.case == "C1"
@@ -256,6 +273,22 @@ def solve(
             err = prob.model_error(x)
             if err <= MODEL_TOL:
                 raise
+            if (
+                exc.constraint in FINAL_STATE
+                and corrected < MAX_CORRECTIONS
+                and err <= CORRECTABLE_RAD
+            ):
+                # only the final state misses in the converged motion: the optimizer's rows,
+                # corrected by the difference at x, are solved again from x (a defect
+                # correction; the difference changes little over the small move that follows)
+                raw = prob.evaluate(x).eq - (0.0 if prob.eq_bias is None else prob.eq_bias)
+                bias = prob.converged_eq(x) - raw
+                corrected += 1
+                off_mm = 1e3 * float(np.linalg.norm(bias[:3]))
+                notes.append(f"final state corrected by the converged motion's ({off_mm:.2g} mm)")
+                prob = replace(prob, x0=np.array(x, dtype=float), eq_bias=bias, _memo={})
+                hessian, warm_started = exc.hessian, True
+                continue
             # feasible on the optimizer's grid, not in the converged motion: a finer grid, as
             # fine as RK4's error (~ h^4) says it needs to be
             factor = 2 ** int(np.clip(np.round(np.log2((err / MODEL_TOL) ** 0.25)), 1, 3))
@@ -279,11 +312,16 @@ def solve(
             continue
         if not notes:
             return res
-        message = "; ".join([res.report.message.strip(), *notes])
-        # the start recorded is this solve's own (the sidecar repeats the plan from it)
-        return res._replace(
-            report=res.report._replace(message=message), x0=problem.x0, hessian0=hessian0
+        r = res.report
+        report = r._replace(
+            message="; ".join([r.message.strip(), *notes]),
+            iterations=r.iterations + int(spent[0]),
+            n_evaluations=r.n_evaluations + int(spent[1]),
+            n_gradients=r.n_gradients + int(spent[2]),
+            warm_started=warm0,
         )
+        # the start recorded is this solve's own (the sidecar repeats the plan from it)
+        return res._replace(report=report, x0=problem.x0, hessian0=hessian0)
 
 
 def _solve_on_grid(
