@@ -105,6 +105,37 @@ def test_a_live_preview_that_fails_hands_back_its_last_iterate():
             assert refusal["x"] is None
 
 
+def test_a_solve_request_carries_the_plans_hessian_both_ways():
+    """The worker answers with SLSQP's Hessian factor beside x, and a request that sends both
+    back starts from them (the plan records the factor it started from); a bare x still
+    warm-starts, from the identity."""
+    import numpy as np
+    from app.worker import answer
+
+    from dmc import ChaserModel, plan
+
+    model = ChaserModel.from_urdf()
+    base = plan(model, PAPER_SCENARIO.with_(case="C2"))
+    moved = PAPER_SCENARIO.with_(case="C2", target=(1.81, -1.8, 1.7)).to_dict()
+    starts = {
+        "dict": {"x": base.x.tolist(), "hessian": base.hessian.tolist()},
+        "list": base.x.tolist(),
+    }
+    for kind, warm in starts.items():
+        out: list = []
+        answer(
+            {"type": "solve", "id": 3, "scenario": moved, "warm": warm}, out.append, lambda: True
+        )
+        (done,) = [m for m in out if m["type"] == "done"]
+        assert done["report"]["warm_started"]
+        assert len(done["hessian"]) == len(base.x) * (len(base.x) + 1) // 2
+        recorded = done["sidecar"]["initial_hessian"]
+        if kind == "dict":
+            np.testing.assert_array_equal(recorded, base.hessian)
+        else:
+            assert recorded is None
+
+
 def test_debouncer_coalesces_bursts():
     calls = []
     d = Debouncer(0.1, lambda: calls.append(time.monotonic()))

@@ -115,3 +115,19 @@ def test_a_warm_start_carries_the_hessian_through_the_planner(model, paper_plans
     bare = plan(model, moved, warm_start=base.x)
     assert bare.report.warm_started and bare.hessian0 is None
     assert isinstance(base.warm_start, WarmStart)
+
+
+def test_floor_curvature_raises_only_the_flat_directions():
+    """Eigenvalues below 1 become 1, the others and the eigenvectors stay (a random SPD
+    matrix with a spread spectrum, checked by an independent eigendecomposition)."""
+    rng = np.random.default_rng(3)
+    Q, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    lam = np.array([1e-6, 0.03, 0.5, 1.0, 40.0, 1e9])
+    B = (Q * lam) @ Q.T
+    c = np.linalg.cholesky(B)
+    h = slsqp.pack_ldl(c / np.diag(c), np.diag(c) ** 2)
+    L, D = slsqp.unpack_ldl(slsqp.floor_curvature(h, 6), 6)
+    F = (L * D) @ L.T
+    np.testing.assert_allclose(np.sort(np.linalg.eigvalsh(F)), np.maximum(np.sort(lam), 1.0),
+                               rtol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(F @ Q[:, 4], 40.0 * Q[:, 4], rtol=1e-6, atol=1e-6)

@@ -17,6 +17,14 @@ chosen so that u = B s, whose update B + u uᵀ / sᵀu - B s sᵀ B / sᵀ B s 
 on a small quadratic (``hessian_carry_works``) checks, once per process, that this round trip
 holds for the installed SciPy; where it does not, or the compiled step is missing, the solve
 runs through ``minimize`` and starts from the identity as before.
+
+A carried factor is trusted for the curvature it learnt, not for the flatness: its
+eigenvalues below the identity's (1) are raised to 1 (``floor_curvature``), so a warm start
+never steps further than a cold one would along a direction the last run saw as flat.
+Measured (median of 8 moves of up to 2 cm, warm re-solve time): C1 on short_arm_tilted
+0.127 s with the raw factor (12-18 iterations; its smallest eigenvalue 2e-4), 0.058 s
+floored, 0.054 s from the identity; C2 on long_arm 0.113 / 0.085 / 0.629 s, on
+corner_mount 0.545 / 0.174 / 0.206 s, on the package's chaser 0.277 / 0.293 / 0.387 s.
 """
 
 from __future__ import annotations
@@ -94,6 +102,17 @@ def pack_ldl(L: Array, D: Array) -> Array:
     return np.concatenate([np.concatenate([[D[j]], L[j + 1 :, j]]) for j in range(n)])
 
 
+def floor_curvature(h: Array, n: int, floor: float = 1.0) -> Array:
+    """The packed factor of B with its eigenvalues below ``floor`` raised to it (B from the
+    packed factor h, n variables)."""
+    L, D = unpack_ldl(h, n)
+    w, V = np.linalg.eigh((L * D) @ L.T)
+    B = (V * np.maximum(w, floor)) @ V.T
+    c = np.linalg.cholesky(0.5 * (B + B.T))
+    d = np.diag(c)
+    return pack_ldl(c / d, d**2)
+
+
 def usable_hessian(h: Array | None, n: int) -> bool:
     """Whether ``h`` is a packed factor SLSQP can start from for n variables: the right
     length, finite, and positive definite (every D_jj > 0)."""
@@ -119,7 +138,8 @@ def run_slsqp(
 ) -> SlsqpResult:
     """Minimise ``fun`` subject to eq(x) = 0 and ineq(x) >= 0 (each a pair of value and
     Jacobian functions) within ``bounds``, from ``x0`` and, if given and usable, the packed
-    Hessian factor ``hessian``. ``callback(x)`` runs after each iteration; raising
+    Hessian factor ``hessian`` (its curvature floored at the identity's, module docstring).
+    ``callback(x)`` runs after each iteration; raising
     StopIteration there ends the run at that iterate. Same iterates as ``minimize``'s SLSQP
     from the same start (the self-test checks this too)."""
     x = np.array(x0, dtype=float)
@@ -169,7 +189,7 @@ def _run(fun, grad, eq, ineq, x0, bounds, maxiter, ftol, callback, hessian) -> S
     normals(x)
     nfev = njev = 1
     if usable_hessian(hessian, n):
-        _inject(state, buf, np.asarray(hessian, dtype=float), g, n, m)
+        _inject(state, buf, floor_curvature(np.asarray(hessian, dtype=float), n), g, n, m)
     it_prev = 0
     while True:
         _slsqp_step(state, fx, g, C, d, x, mult, xl, xu, buf, indices)
