@@ -98,10 +98,17 @@ def test_usable_hessian(h, ok):
     assert slsqp.usable_hessian(h, 2) is ok
 
 
+C1_FAR_M = 0.05
+
+
 def test_a_warm_start_carries_the_hessian_through_the_planner(model, paper_plans):
     """The plan's factor is the one the next solve starts from, and that solve's plan is a
     full plan (every check of ``check_feasible`` passed) that records where it started."""
+    import importlib
+
     from dmc import WarmStart, plan
+
+    solve_mod = importlib.import_module("dmc.planner.solve")
 
     base = paper_plans["C2"]
     assert base.hessian is not None and base.hessian0 is None
@@ -115,6 +122,11 @@ def test_a_warm_start_carries_the_hessian_through_the_planner(model, paper_plans
     bare = plan(model, moved, warm_start=base.x)
     assert bare.report.warm_started and bare.hessian0 is None
     assert isinstance(base.warm_start, WarmStart)
+    # a move further than CARRY_MAX_M: the plan's x, not its curvature
+    far = base.scenario.with_(target=tuple(np.add(base.scenario.target, [0.0, 0.0, C1_FAR_M])))
+    assert C1_FAR_M > solve_mod.CARRY_MAX_M
+    res = plan(model, far.with_(case="C1"), warm_start=paper_plans["C1"].warm_start)
+    assert res.report.warm_started and res.hessian0 is None
 
 
 def test_floor_curvature_raises_only_the_flat_directions():

@@ -68,6 +68,12 @@ UNCONVERGED = 1e-2
 #: [rad] a plan that fails the checks only in the converged motion, while the optimizer's arm
 #: angles differ from it by more than this, is re-solved on a grid fine enough for this error
 MODEL_TOL = 1e-5
+#: [m] a warm start's Hessian factor is used only if the start ends this close to the new
+#: grasp point (on the optimizer's grid). For moves of up to 2 cm it cuts C2's re-solves
+#: several-fold; beyond, it can slow them: the paper's C2 after 5 cm moves took a median
+#: 1.35 s with it and 0.84 s without, and a C2 sweep with neighbours 3.3-5 cm apart took
+#: 220 s with it and 128 s without (49 rows, 1 worker; 35 and 39 of them solved)
+CARRY_MAX_M = 0.03
 #: checks of the final state (eqs. (5), (6), the capture orientation) that a run may meet on
 #: its own grid and miss in the converged motion; corrected up to MAX_CORRECTIONS times
 #: before the grid is refined (measured on the paper's C2 after 2 cm moves: 3 of 10 warm
@@ -619,7 +625,8 @@ def plan(
     """Build and solve in one call (``build_problem`` then :func:`solve`).
 
     ``warm_start``: a previous plan's :attr:`PlanResult.warm_start` (its x and SLSQP's
-    Hessian there), or its x alone (SLSQP then starts from the identity).
+    Hessian there; the Hessian is used when x's motion ends within ``CARRY_MAX_M`` of the
+    new grasp point), or its x alone (SLSQP then starts from the identity).
 
     An infeasibility found by solving is not the last word until the other starts an expert
     would try have failed too: a warm start that leads nowhere is followed by the case's own
@@ -638,6 +645,10 @@ def plan(
         hessian = None
     prob = build_problem(model, scenario, warm_start)
     warm = warm_start is not None and len(prob.x0) == len(warm_start)
+    if warm and hessian is not None:
+        miss = float(np.linalg.norm(prob.evaluate(prob.x0).eq[:3]))
+        if miss > CARRY_MAX_M:
+            hessian = None  # too far a move for the last run's curvature to guide the first steps
     kw["hessian"] = hessian if warm else None
     if not fallback:
         return solve(prob, warm_started=warm, t_start=t0, **kw)
