@@ -74,7 +74,7 @@ class Session:
         self._last_live = 0.0
         self._drag_seen = -1e9  # [s] monotonic time of the last drag update of the gizmo
         # the last live preview's iterate and Hessian factor ({"x", "hessian"}), if not shown
-        self._live_x: dict | None = None
+        self._live_start: dict | None = None
         self.compare_rows: dict | None = None
         self.t = 0.0
         self.closed = False
@@ -316,10 +316,10 @@ class Session:
             and self.result["scenario"]["match_orientation"] == s.match_orientation
         ):  # a warm start is for a small change: not for another tumble or capture rule
             warm = _warm_message(self.result["x"], self.result.get("hessian"))
-            if live and self._live_x is not None:
-                warm = self._live_x  # the last preview's iterate, if it was not shown
+            if live and self._live_start is not None:
+                warm = self._live_start  # the last preview's iterate, if it was not shown
         if not live:
-            self._live_x = None
+            self._live_start = None
         extra = dict(self.robot or {}, live=True) if live else self.robot
         # under the lock until the status is written: the answer (a grasp point refused
         # before solving comes back in milliseconds) is handled after it, never overwritten
@@ -399,7 +399,7 @@ class Session:
             self._live_ids.difference_update({i for i in self._live_ids if i < rid})
         if kind == "done" and rid is not None:
             self._shown_id = rid
-            self._live_x = None
+            self._live_start = None
         if kind == "figures":
             self._set_figures(msg["figures"])
             return
@@ -423,7 +423,7 @@ class Session:
             # plan stays and the full solve on release has the last word; the next preview
             # goes on from where this one stopped (nearer the hand than the plan on screen)
             if msg.get("x") is not None:
-                self._live_x = _warm_message(msg["x"], msg.get("hessian"))
+                self._live_start = _warm_message(msg["x"], msg.get("hessian"))
             self.ui.status.content = (
                 "**Live preview:** no plan here within a preview's iterations; the last plan "
                 "stays on screen, and the grasp point is solved in full when you let go."
@@ -679,6 +679,10 @@ def _chaser_text(model: ChaserModel) -> str:
 
 
 def _warm_message(x: Any, hessian: Any) -> dict:
-    """A solve request's warm start: x and SLSQP's Hessian factor (lists; None: unknown)."""
-    as_list = lambda a: None if a is None else np.asarray(a, dtype=float).tolist()  # noqa: E731
-    return {"x": as_list(x), "hessian": as_list(hessian)}
+    """A solve request's warm start: x and SLSQP's Hessian factor as lists (arrays or lists
+    in; a factor of None: unknown, SLSQP starts from the identity)."""
+    return {"x": _as_list(x), "hessian": None if hessian is None else _as_list(hessian)}
+
+
+def _as_list(a: Any) -> list:
+    return a if isinstance(a, list) else np.asarray(a, dtype=float).tolist()

@@ -5,7 +5,8 @@ Hessian of the Lagrangian by damped BFGS updates, and starts every run from the 
 re-solve after a small change of the request (a warm start: the dashboard's drag, a sweep's
 neighbour, the solve's own re-runs after the dense check adds clearance pairs) then learns the
 curvature again from scratch: measured on the paper's C2, 46-85 iterations after a 2 cm move
-of the grasp point, against 11-16 when the last run's Hessian comes along.
+of the grasp point, against 11-40 (median 29 of 15 moves) when the last run's Hessian comes
+along. For larger moves it can hinder (``dmc.planner.solve.CARRY_MAX_M``).
 
 SciPy does not expose that matrix, so this module drives the same compiled SLSQP step that
 ``minimize`` drives (``scipy.optimize._slsqplib.slsqp``, SciPy >= 1.16), with the same

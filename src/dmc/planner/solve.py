@@ -10,9 +10,11 @@ gripper's axis within 0.5 deg of the fixture's and its angular velocity within 1
 the target's, joints inside their limits (eq. 7), |τ_r| <= τ_max (eq. 8), joint and wheel
 speeds within the URDF's limits, and, on that grid (ten times denser than the optimizer's
 samples), the clearance between every pair of bodies (within 0.5 mm). A run that keeps every
-constraint at its own samples while its converged motion breaks one is solved again on a
-finer RK4 grid. Otherwise :class:`InfeasiblePlanError` says which constraint failed and
-by how much, and carries the solver report.
+constraint at its own samples while its converged motion breaks one is solved again: with its
+final-state rows corrected by the converged motion's difference (``Problem.eq_bias``) when
+only the final state misses and the grid is nearly right, else on a finer RK4 grid.
+Otherwise :class:`InfeasiblePlanError` says which constraint failed and by how much, and
+carries the solver report.
 
 The clearance is constrained at the samples for the pairs that come near (``screen_items``);
 when the dense check finds a pair that was screened out, or a dip between samples, the solve
@@ -21,6 +23,10 @@ up to ``MAX_ROUNDS`` times; a run that failed at its own samples (``UNCONVERGED`
 re-run. A run whose last iterate fails the checks returns instead the shortest earlier
 iterate that kept every sampled row, if that one passes them. ``plan`` and ``solve`` run
 BLAS on one thread (``one_blas_thread``).
+
+SLSQP runs through ``dmc.planner.slsqp``, which keeps its quasi-Newton Hessian: every run
+after the first of a solve goes on from the last one's, and a warm start
+(``PlanResult.warm_start``) from the plan it came from.
 """
 
 from __future__ import annotations
@@ -200,7 +206,7 @@ class WarmStart(NamedTuple):
     """Where a re-solve starts: a previous solution's x and, if known, SLSQP's Hessian factor
     there (``PlanResult.hessian``). Without the Hessian SLSQP starts from the identity and
     learns the curvature again (measured on the paper's C2 after a 2 cm move of the grasp
-    point: 46-85 iterations, against 11-16 with it)."""
+    point: 46-85 iterations, against 11-40 with it)."""
 
     x: NDArray[np.floating]
     hessian: NDArray[np.floating] | None = None
