@@ -69,6 +69,18 @@ def _shot(page, name):
 _wait = wait_until
 
 
+def _until_set(done, act, what: str, tries: int = 3) -> None:
+    """Do ``act`` until the server sees its effect (``done()``), at most ``tries`` times."""
+    for _ in range(tries):
+        act()
+        end = time.monotonic() + 10
+        while time.monotonic() < end:
+            if done():
+                return
+            time.sleep(0.1)
+    raise AssertionError(f"the server never saw {what}")
+
+
 def _torque_band(page):
     """±τ_max lines of the torque chart as the browser's plotly holds them."""
     return page.evaluate(
@@ -504,10 +516,23 @@ def test_tumbling_target_through_the_gui(browser, dash):
     import math
 
     page, session = _open(browser, dash)
-    page.get_by_role("combobox", name="Case").click()
-    page.get_by_role("option", name="C1").click()
-    page.get_by_text("Match orientation at capture").first.click()
-    set_number(page, "target spin", 2)
+    ui = session.ui
+    # each input is confirmed on the server before the next (a click that lands while the
+    # panel re-lays out after a solve is done again)
+    _until_set(lambda: ui.case.value == "C1", lambda: (
+        page.get_by_role("combobox", name="Case").click(),
+        page.get_by_role("option", name="C1").click(),
+    ), "the case C1")  # fmt: skip
+    _until_set(
+        lambda: ui.match.value is True,
+        lambda: page.get_by_text("Match orientation at capture").first.click(),
+        "the orientation toggle",
+    )
+    _until_set(
+        lambda: ui.spin_rate.value == pytest.approx(2.0),
+        lambda: set_number(page, "target spin", 2),
+        "the spin rate",
+    )
     _wait(
         lambda: (
             session.result["scenario"]["case"] == "C1"
