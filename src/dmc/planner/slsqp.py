@@ -152,8 +152,6 @@ def run_slsqp(
 def _run(fun, grad, eq, ineq, x0, bounds, maxiter, ftol, callback, hessian) -> SlsqpResult:
     x = np.array(x0, dtype=float)  # the compiled step updates its iterate in place
     n = len(x)
-    e0, i0 = np.atleast_1d(eq[0](x)), np.atleast_1d(ineq[0](x))
-    meq, m = len(e0), len(e0) + len(i0)
     b = np.array([(np.nan if a is None else a, np.nan if z is None else z) for a, z in bounds])
     b[~np.isfinite(b)] = np.nan  # the compiled step reads NaN as "no bound"
     xl, xu = b[:, 0].copy(), b[:, 1].copy()
@@ -161,6 +159,9 @@ def _run(fun, grad, eq, ineq, x0, bounds, maxiter, ftol, callback, hessian) -> S
 
     def at(x: Array) -> Array:  # SLSQP may step past a bound by an ulp: never evaluate there
         return np.clip(x, lo, hi)
+
+    meq = len(np.atleast_1d(eq[0](at(x))))
+    m = meq + len(np.atleast_1d(ineq[0](at(x))))
 
     state = {
         "acc": float(ftol), "alpha": 0.0, "f0": 0.0, "gs": 0.0, "h1": 0.0, "h2": 0.0,
@@ -186,7 +187,7 @@ def _run(fun, grad, eq, ineq, x0, bounds, maxiter, ftol, callback, hessian) -> S
         C[:meq], C[meq:m] = eq[1](at(x)), ineq[1](at(x))
 
     fx, g = float(fun(at(x))), np.asarray(grad(at(x)), dtype=float)
-    d[:meq], d[meq:m] = e0, i0
+    constraints(x)  # evaluated above already: the planner's evaluations are memoized
     normals(x)
     nfev = njev = 1
     if usable_hessian(hessian, n):
