@@ -143,3 +143,28 @@ def test_floor_curvature_raises_only_the_flat_directions():
     np.testing.assert_allclose(np.sort(np.linalg.eigvalsh(F)), np.maximum(np.sort(lam), 1.0),
                                rtol=1e-6)  # fmt: skip
     np.testing.assert_allclose(F @ Q[:, 4], 40.0 * Q[:, 4], rtol=1e-6, atol=1e-6)
+
+
+def test_a_factor_too_ill_conditioned_to_floor_starts_from_the_identity():
+    """A carried factor whose curvatures span ~600 decades (as a run that failed far from
+    feasibility can leave) is positive definite as stored, but not once multiplied out: the
+    floor gives up (None) and the run starts from the identity instead of raising a
+    LinAlgError to the planner's caller."""
+    n = 4
+    L = np.eye(n)
+    L[1:, 0] = [0.9, -0.7, 0.4]
+    L[3, 2] = 0.8
+    h = slsqp.pack_ldl(L, np.array([1e300, 1e-300, 1e200, 1.0]))
+    assert slsqp.usable_hessian(h, n)
+    B = (L * np.array([1e300, 1e-300, 1e200, 1.0])) @ L.T
+    with pytest.raises(np.linalg.LinAlgError):  # what the floor used to do with it
+        w, V = np.linalg.eigh(B)
+        np.linalg.cholesky((V * np.maximum(w, 1.0)) @ V.T)
+    assert slsqp.floor_curvature(h, n) is None
+    f, g, eq, ineq = _problem()
+    x0 = np.array([-0.5, 0.8, 0.3, 0.2])
+    bounds = [(-1.5, 1.5), (None, 1.2), (None, None), (-1.0, None)]
+    plain = slsqp.run_slsqp(f, g, eq, ineq, x0, bounds, 100, 1e-10)
+    res = slsqp.run_slsqp(f, g, eq, ineq, x0, bounds, 100, 1e-10, hessian=h)
+    assert res.success
+    np.testing.assert_array_equal(res.x, plain.x)  # the identity's run, iterate for iterate

@@ -103,14 +103,20 @@ def pack_ldl(L: Array, D: Array) -> Array:
     return np.concatenate([np.concatenate([[D[j]], L[j + 1 :, j]]) for j in range(n)])
 
 
-def floor_curvature(h: Array, n: int, floor: float = 1.0) -> Array:
+def floor_curvature(h: Array, n: int, floor: float = 1.0) -> Array | None:
     """The packed factor of B with its eigenvalues below ``floor`` raised to it (B from the
-    packed factor h, n variables)."""
+    packed factor h, n variables); None when B's curvatures span so many decades that the
+    floored matrix is not positive definite in floating point (start from the identity)."""
     L, D = unpack_ldl(h, n)
     w, V = np.linalg.eigh((L * D) @ L.T)
     B = (V * np.maximum(w, floor)) @ V.T
-    c = np.linalg.cholesky(0.5 * (B + B.T))
+    try:
+        c = np.linalg.cholesky(0.5 * (B + B.T))
+    except np.linalg.LinAlgError:
+        return None
     d = np.diag(c)
+    if not np.all(np.isfinite(c)) or np.any(d <= 0.0):
+        return None
     return pack_ldl(c / d, d**2)
 
 
@@ -190,8 +196,9 @@ def _run(fun, grad, eq, ineq, x0, bounds, maxiter, ftol, callback, hessian) -> S
     constraints(x)  # evaluated above already: the planner's evaluations are memoized
     normals(x)
     nfev = njev = 1
-    if usable_hessian(hessian, n):
-        _inject(state, buf, floor_curvature(np.asarray(hessian, dtype=float), n), g, n, m)
+    start = floor_curvature(np.asarray(hessian, float), n) if usable_hessian(hessian, n) else None
+    if start is not None:
+        _inject(state, buf, start, g, n, m)
     it_prev = 0
     while True:
         _slsqp_step(state, fx, g, C, d, x, mult, xl, xu, buf, indices)
