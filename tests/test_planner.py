@@ -195,12 +195,19 @@ def test_rollout_sensitivities_match_finite_differences(model, case):
 
 
 def test_warm_start_resolves_a_nearby_target(model, paper_plans):
+    """A 2.8 cm move of the paper's C2: from the last plan's x and quasi-Newton Hessian (what
+    the dashboard, the sweep and the benchmarks pass) the re-solve takes no more iterations
+    than the cold solve; from its x alone (the identity's first steps are as long as a cold
+    start's, measured 63-100 iterations) it still lands on the moved grasp point."""
     base = paper_plans["C2"]
     moved = base.scenario.with_(target=(1.82, -1.79, 1.69))
-    res = plan(model, moved, warm_start=base.x)
-    assert res.report.warm_started
+    res = plan(model, moved, warm_start=base.warm_start)
+    assert res.report.warm_started and res.hessian0 is not None
     assert res.metrics.final_position_error_m < 1e-3
     assert res.report.iterations <= base.report.iterations + 5
+    bare = plan(model, moved, warm_start=base.x)
+    assert bare.report.warm_started and bare.hessian0 is None
+    assert bare.metrics.final_position_error_m < 1e-3
 
 
 def test_a_run_that_leaves_the_constraints_returns_its_best_feasible_iterate(
@@ -212,7 +219,7 @@ def test_a_run_that_leaves_the_constraints_returns_its_best_feasible_iterate(
     returns a point far off the target."""
     import importlib
 
-    from dmc.planner.slsqp import SlsqpResult
+    from dmc.planner.sqp import SqpResult
 
     solve_mod = importlib.import_module("dmc.planner.solve")  # the module, not the function
 
@@ -222,9 +229,9 @@ def test_a_run_that_leaves_the_constraints_returns_its_best_feasible_iterate(
         callback(good.x.copy())  # an iterate that keeps every constraint
         bad = good.x * 0.5  # stops halfway: the end effector far from the grasp point
         callback(bad)
-        return SlsqpResult(bad, fun(bad), 2, 2, 2, 9, "Iteration limit reached", False, None)
+        return SqpResult(bad, fun(bad), 2, 2, 2, 9, "Iteration limit reached", False, None)
 
-    monkeypatch.setattr(solve_mod, "run_slsqp", stand_in)
+    monkeypatch.setattr(solve_mod, "run_sqp", stand_in)
     prob = build_problem(model, good.scenario)
     res = solve_mod.solve(prob)
     np.testing.assert_array_equal(res.x, good.x)

@@ -442,3 +442,19 @@ def rollout_wheels_sens(
                 )
                 S[n + 1, j, c] = Sy[j, c]
     return Q, S
+
+
+@njit(cache=True, nogil=True)
+def sample_chain_rule(G, dqdx, samples):
+    """Rows G[i] @ dqdx[samples[i]] (I, nx): the derivative by the decision variables of
+    quantities with gradients G (I, 7) in the arm angles of the samples ``samples`` (I,),
+    whose angles have derivatives dqdx (N, 7, nx) (without gathering an (I, 7, nx) copy)."""
+    n_items, nx = G.shape[0], dqdx.shape[2]
+    out = np.zeros((n_items, nx))
+    for i in range(n_items):
+        s = samples[i]
+        for j in range(7):
+            g = G[i, j]
+            for k in range(nx):
+                out[i, k] += g * dqdx[s, j, k]
+    return out

@@ -15,8 +15,8 @@ from dmc.capture import EE_APPROACH_AXIS, target_motion
 from dmc.errors import InputError
 from dmc.model import ChaserModel
 from dmc.planner.scenario import Scenario
-from dmc.planner.slsqp import packed_size, usable_hessian
 from dmc.planner.solve import PlanResult, WarmStart
+from dmc.planner.sqp import packed_size, usable_hessian
 from dmc.trajectory import write_trajectory
 
 

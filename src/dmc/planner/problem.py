@@ -293,7 +293,6 @@ class Problem:
         if jacobian and self.case == "C1":
             ev = self._c1_with_jacobian(x)
             q = self.q_opt(x)
-            dqdx = self._c1_dq_dx()
         elif jacobian:
             ev, q, dqdx = self._wheel_with_jacobian(x)
         else:
@@ -308,7 +307,7 @@ class Problem:
             ev = ev._replace(
                 ineq=ev.ineq[keep], d_ineq=None if ev.d_ineq is None else ev.d_ineq[keep]
             )
-        c_val, c_jac = self.clearance_rows(q, dqdx)
+        c_val, c_jac = self.clearance_rows(q, jacobian, dqdx)
         if len(c_val):
             ev = ev._replace(
                 ineq=np.concatenate([ev.ineq, c_val]),
@@ -421,12 +420,6 @@ class Problem:
             return np.asarray(self.scenario.q0_arm) + self.basis.integrals(t) @ blocks[0]
         return self._rollout([C[None] for C in blocks], t)[0]
 
-    def _c1_dq_dx(self) -> Array:
-        """(N, 7, nx) derivative of C1's arm angles at the samples (linear in x)."""
-        A1 = self._basis_at(self.t_opt)[1][:, 1:]
-        J = np.einsum("nm,jk->njmk", A1, np.eye(7)) * SCALE["arm"]
-        return J.reshape(len(self.t_opt), 7, -1)
-
     def distances(
         self, q: Array, t: ArrayLike, pairs: Array | None = None, chains: bool = False
     ) -> Array:
@@ -442,19 +435,29 @@ class Problem:
         """:meth:`distances` of the optimizer's sphere chains."""
         return self.distances(q, t, pairs, chains=True)
 
-    def clearance_rows(self, q: Array, dqdx: Array | None) -> tuple[Array, Array | None]:
+    def clearance_rows(
+        self, q: Array, jacobian: bool = False, dqdx: Array | None = None
+    ) -> tuple[Array, Array | None]:
         """Clearance margins d - (clearance + pad) of the active items (sample, chain pair),
-        and their (I, nx) Jacobian when the derivative of the samples ``dqdx`` (N, 7, nx) is
-        given (exact distance gradients by the arm angles, then the chain rule)."""
+        and with ``jacobian`` their (I, nx) Jacobian: exact distance gradients by the arm
+        angles, then the chain rule through the samples' derivative, ``dqdx`` (N, 7, nx) of
+        C2-C4's rollout, or C1's own: φ_m(t_n) = φ_m(t_0) + Σ_m A_nm c_m is linear in the
+        control points, so a row is the outer product A_n ⊗ ∂d/∂φ_m."""
         items = self.active_items
         if len(items) == 0:
-            return np.zeros(0), None if dqdx is None else np.zeros((0, self.nx))
+            return np.zeros(0), np.zeros((0, self.nx)) if jacobian else None
         margin = self.scenario.clearance + self.clearance_pad
         R_t, p_t = self.target_poses(self.t_opt)
         D, G = sphere_distances(self.chains, self.model, q, items, R_t, p_t, self.r_g0)
-        if dqdx is None:
+        if not jacobian:
             return D - margin, None
-        return D - margin, np.einsum("ij,ijx->ix", G, dqdx[items[:, 0]])
+        n = np.ascontiguousarray(items[:, 0])
+        if self.case == "C1":
+            A1 = self._basis_at(self.t_opt)[1][:, 1:]
+            rows = A1[n][:, :, None] * (G * SCALE["arm"])[:, None, :]  # (I, M, 7): x = (m, j)
+            return D - margin, rows.reshape(len(items), -1)
+        assert dqdx is not None
+        return D - margin, _derivative_kernels.sample_chain_rule(G, dqdx, n)
 
     @property
     def wheel_speed_rows(self) -> bool:

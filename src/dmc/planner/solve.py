@@ -24,9 +24,10 @@ re-run. A run whose last iterate fails the checks returns instead the shortest e
 iterate that kept every sampled row, if that one passes them. ``plan`` and ``solve`` run
 BLAS on one thread (``one_blas_thread``).
 
-SLSQP runs through ``dmc.planner.slsqp``, which keeps its quasi-Newton Hessian: every run
-after the first of a solve goes on from the last one's, and a warm start
-(``PlanResult.warm_start``) from the plan it came from.
+SLSQP's method runs through ``dmc.planner.sqp`` (Kraft's algorithm with a dual active-set
+QP solver, DAQP, for its subproblems), which keeps its quasi-Newton Hessian: every run after
+the first of a solve goes on from the last one's, and a warm start (``PlanResult.warm_start``)
+from the plan it came from.
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ from dmc.metrics import Metrics, plan_metrics
 from dmc.planner.problem import Evaluation, Problem
 from dmc.planner.scenario import Scenario
 from dmc.planner.screening import limit_thresholds, screen_items, screen_limits
-from dmc.planner.slsqp import run_slsqp
+from dmc.planner.sqp import run_sqp
 from dmc.trajectory import Trajectory
 
 POS_TOL = 1e-3  # [m] eq. (5)
@@ -181,8 +182,8 @@ class PlanResult(NamedTuple):
         it: a warm-started plan is repeated exactly only from the same x0 and hessian0 (the
         sidecar keeps both).
         hessian: SLSQP's quasi-Newton Hessian of the Lagrangian at x, as its packed LDLᵀ
-            factor (``dmc.planner.slsqp``; None if SciPy's internals did not allow reading
-            it): with x, the start of the next solve (:attr:`warm_start`).
+            factor (``dmc.planner.sqp``; None if it was not positive definite in floating
+            point): with x, the start of the next solve (:attr:`warm_start`).
         hessian0: the factor the solver started from (None: the identity).
     """
 
@@ -383,7 +384,7 @@ def _solve_on_grid(
     for _ in range(MAX_ROUNDS):
         stopped[0] = False
         best[:] = [None, np.inf]
-        res = run_slsqp(
+        res = run_sqp(
             fun, grad, eq, ineq, x, problem.bounds(), maxiter, FTOL, callback=cb, hessian=h
         )
         x, h = res.x, res.hessian  # a re-run goes on with the curvature learnt so far
@@ -484,7 +485,7 @@ def _refine(problem: Problem, x: NDArray, dense: Clearance) -> bool:
         problem.active_items = items
         problem.reset()
         return True
-    at_samples = problem.clearance_rows(problem.q_opt(x), None)[0]
+    at_samples = problem.clearance_rows(problem.q_opt(x))[0]
     if at_samples.size and at_samples.min() >= -1e-6:  # kept at the samples: dips between them
         problem.clearance_pad += (c - dense.min_m) + 1e-3
         problem.reset()

@@ -1,0 +1,322 @@
+"""SLSQP's method with a dual active-set QP solver: the planner's optimizer.
+
+The planner's problems have few variables (21 for C2, 49-70 for C1 and C4) and thousands of
+constraint rows (the clearance at every sample of every pair that comes near, the wheel
+torques at every sample), of which a few dozen are active. SLSQP (Kraft 1988, as in
+``scipy.optimize.minimize(method="SLSQP")``) solves each QP subproblem as a least-squares
+problem through NNLS over all the rows: measured on the paper's C2, 11-45 ms per iteration,
+54 % of the solve. A dual active-set method (DAQP, Arnström, Bemporad and Axehill 2022)
+starts from the unconstrained step and adds only the rows that bind: 0.3-1.4 ms on the same
+subproblems.
+
+Everything else is Kraft's algorithm, step for step (``slsqp_optmz.f``): the QP with the
+damped-BFGS Hessian B of the Lagrangian, the augmented QP with one relaxation variable ξ when
+the linearization is inconsistent (constraints c (1 - ξ) + A d, ξ's curvature 100, times 10
+while it stays inconsistent), the L1 merit function f + Σ μ_j |c_j⁻| with μ_j = max(|λ_j|,
+(μ_j + |λ_j|) / 2), the inexact line search (Armijo with 1/10, quadratic interpolation, step
+factor >= 0.1, at most 10 trials), the reset of B to the identity on an ascent direction
+(at most 5 times), and the same convergence tests on ``ftol``. B is kept as a dense matrix,
+so it is read and given directly (``hessian``; packed as SLSQP's LDLᵀ factor for the
+planner's warm starts, :mod:`dmc.planner.slsqp`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import NamedTuple
+
+import daqp
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.floating]
+
+#: exit statuses, numbered as SLSQP's modes (``SolverReport.status``)
+EXIT_MESSAGES = {
+    0: "Optimization terminated successfully",
+    3: "QP subproblem not solved",
+    4: "Inequality constraints incompatible",
+    8: "Positive directional derivative for linesearch",
+    9: "Iteration limit reached",
+}
+
+INF = 1e30  # DAQP's infinity
+ALPHA_MIN = 0.1  # smallest step factor of one line-search trial
+MAX_TRIALS = 10  # line-search trials before a step is taken as it is
+MAX_RESETS = 5  # resets of B to the identity (ascent directions) before giving up
+XI_CURVATURE = 100.0  # curvature of the relaxation variable in the augmented QP
+MAX_INCONSISTENT = 5  # times ξ's curvature is raised tenfold while the QP stays infeasible
+_EQ, _INEQ = 5, 0  # DAQP's row senses
+_OPTIMAL = (1, 2)  # DAQP exit flags of a solved QP
+_INFEASIBLE = -1
+STOPPED = -1  # the status of a run the callback ended (SLSQP's mode between iterations)
+
+
+def run_sqp(
+    fun: Callable[[Array], float],
+    grad: Callable[[Array], Array],
+    eq: tuple[Callable[[Array], Array], Callable[[Array], Array]],
+    ineq: tuple[Callable[[Array], Array], Callable[[Array], Array]],
+    x0: Array,
+    bounds: Sequence[tuple[float | None, float | None]],
+    maxiter: int,
+    ftol: float,
+    callback: Callable[[Array], None] | None = None,
+    hessian: Array | None = None,
+) -> SqpResult:
+    """Minimise ``fun`` subject to eq(x) = 0 and ineq(x) >= 0 (each a pair of value and
+    Jacobian functions) within ``bounds``, from ``x0`` and, if given and usable, SLSQP's packed
+    LDLᵀ Hessian factor ``hessian`` (curvature floored at the identity's, as
+    :func:`dmc.planner.slsqp.run_slsqp` does). ``callback(x)`` runs after each iteration;
+    raising StopIteration there ends the run at that iterate. Same interface and result as
+    :func:`dmc.planner.slsqp.run_slsqp` (``SqpResult.hessian``: the packed factor at the
+    end)."""
+    x: Array = np.array(x0, dtype=float)
+    n = len(x)
+    lo = np.array([-INF if a is None or not np.isfinite(a) else a for a, _ in bounds], float)
+    hi = np.array([INF if b is None or not np.isfinite(b) else b for _, b in bounds], float)
+    x = np.clip(x, lo, hi)
+    acc, tol = abs(float(ftol)), 10.0 * abs(float(ftol))
+
+    def values(x: Array) -> tuple[float, Array]:
+        return float(fun(x)), np.concatenate([np.atleast_1d(eq[0](x)), np.atleast_1d(ineq[0](x))])
+
+    def jacobians(x: Array) -> tuple[Array, Array]:
+        g = np.asarray(grad(x), dtype=float)
+        A = np.vstack([np.reshape(eq[1](x), (-1, n)), np.reshape(ineq[1](x), (-1, n))])
+        return g, np.ascontiguousarray(A, dtype=float)
+
+    f, c = values(x)
+    g, A = jacobians(x)
+    meq = len(np.atleast_1d(eq[0](x)))
+    m = len(c)
+    nfev = njev = 1
+    B = _start_matrix(hessian, n)
+    mu = np.zeros(m)
+    resets, nit, status = 0, 0, 9
+    f0 = f
+    s: Array = np.zeros(n)
+    while True:
+        nit += 1
+        if nit > maxiter:
+            status = 9
+            break
+        step = _search_direction(B, g, A, c, meq, lo - x, hi - x)
+        if isinstance(step, int):
+            status = step
+            break
+        s, lam, h4 = step
+        v_old = g - A.T @ lam  # the Lagrangian's gradient, with this step's multipliers
+        f0, x0_it = f, x.copy()
+        gs = float(g @ s)
+        viol = _violations(c, meq)
+        h1 = abs(gs) + float(np.abs(lam) @ np.abs(c))
+        mu = np.maximum(np.abs(lam), 0.5 * (mu + np.abs(lam)))
+        if h1 < acc and viol.sum() < acc:
+            status = 0
+            _call(callback, x)
+            break
+        merit0 = f + float(mu @ viol)
+        h3 = gs - float(mu @ viol) * h4
+        if h3 >= 0.0:  # not a descent direction of the merit function: B to the identity
+            resets += 1
+            if resets > MAX_RESETS:
+                status = 0 if _relaxed_converged(f, f0, s, c, meq, tol) else 8
+                break
+            B = np.eye(n)
+            continue
+        trials = 0
+        while True:  # inexact line search on the L1 merit function
+            trials += 1
+            x = x0_it + s
+            f, c = values(x)
+            nfev += 1
+            dmerit = f + float(mu @ _violations(c, meq)) - merit0
+            if dmerit <= h3 / 10.0 or trials > MAX_TRIALS:
+                break
+            alpha = max(h3 / (2.0 * (h3 - dmerit)), ALPHA_MIN)
+            h3, s = alpha * h3, alpha * s
+        if (abs(f - f0) < acc or np.linalg.norm(s) < acc) and _violations(c, meq).sum() < acc:
+            status = 0
+            _call(callback, x)
+            break
+        g, A = jacobians(x)
+        njev += 1
+        B_new = _bfgs(B, s, g - A.T @ lam - v_old)
+        B = np.eye(n) if B_new is None else B_new  # a singular update: from the identity
+        if not _call(callback, x):
+            status = STOPPED
+            break
+    message = EXIT_MESSAGES.get(status, "stopped by the callback")
+    return SqpResult(x, f, min(nit, maxiter), nfev, njev, status, message, status == 0, _packed(B))
+
+
+def _call(callback: Callable[[Array], None] | None, x: Array) -> bool:
+    """Run the callback at x; False if it raised StopIteration (end the run there)."""
+    if callback is not None:
+        try:
+            callback(np.copy(x))
+        except StopIteration:
+            return False
+    return True
+
+
+def _violations(c: Array, meq: int) -> Array:
+    """(m,) how far each row is from holding: |c| for the equalities, max(-c, 0) else."""
+    out = np.maximum(-c, 0.0)
+    out[:meq] = np.abs(c[:meq])
+    return out
+
+
+def _relaxed_converged(f: float, f0: float, s: Array, c: Array, meq: int, tol: float) -> bool:
+    return (abs(f - f0) < tol or float(np.linalg.norm(s)) < tol) and _violations(c, meq).sum() < tol
+
+
+def _start_matrix(hessian: Array | None, n: int) -> Array:
+    if hessian is not None and usable_hessian(hessian, n):
+        h = floor_curvature(np.asarray(hessian, dtype=float), n)
+        if h is not None:
+            L, D = unpack_ldl(h, n)
+            return (L * D) @ L.T
+    return np.eye(n)
+
+
+def _packed(B: Array) -> Array | None:
+    """SLSQP's packed LDLᵀ factor of B (None if B is not positive definite in floating
+    point)."""
+    try:
+        c = np.linalg.cholesky(0.5 * (B + B.T))
+    except np.linalg.LinAlgError:
+        return None
+    d = np.diag(c)
+    return pack_ldl(c / d, d**2)
+
+
+def _bfgs(B: Array, s: Array, y: Array) -> Array | None:
+    """Powell's damped BFGS update of B for the step s and the Lagrangian's gradient change y
+    (None: the update is singular)."""
+    Bs = B @ s
+    sy, sBs = float(s @ y), float(s @ Bs)
+    if sy < 0.2 * sBs:
+        theta = 0.8 * sBs / (sBs - sy)
+        y = theta * y + (1.0 - theta) * Bs
+        sy = 0.2 * sBs
+    if sy == 0.0 or sBs == 0.0:
+        return None
+    B = B + np.outer(y, y) / sy - np.outer(Bs, Bs) / sBs
+    return 0.5 * (B + B.T)
+
+
+def _search_direction(
+    B: Array, g: Array, A: Array, c: Array, meq: int, d_lo: Array, d_hi: Array
+) -> tuple[Array, Array, float] | int:
+    """The QP step: (d (n,), the rows' multipliers λ (m,), 1 - ξ), with B d + g = Aᵀ λ
+    over the rows and bounds that bind and λ_j >= 0 for the inequalities (SLSQP's signs);
+    or the exit status when there is none: 4 if even the relaxed QP is infeasible, 3 if DAQP
+    stopped for another reason."""
+    n, m = len(g), len(c)
+    sense = np.zeros(n + m, dtype=np.int32)
+    sense[n : n + meq] = _EQ
+    upper = np.concatenate([d_hi, -c])
+    upper[n + meq :] = INF
+    lower = np.concatenate([d_lo, -c])
+    d, _, flag, info = daqp.solve(B, np.ascontiguousarray(g), A, upper, lower, sense)
+    if flag in _OPTIMAL:
+        return np.asarray(d), -np.asarray(info["lam"])[n:], 1.0
+    if flag != _INFEASIBLE:
+        return 3
+    # inconsistent linearization: relax the equalities and the violated inequalities by ξ
+    col = np.where(np.arange(m) < meq, -c, np.maximum(-c, 0.0))
+    Aa = np.ascontiguousarray(np.column_stack([A, col]))
+    ga = np.append(g, 0.0)
+    upper_a = np.concatenate([np.append(d_hi, 1.0), upper[n:]])
+    lower_a = np.concatenate([np.append(d_lo, 0.0), lower[n:]])
+    sense_a = np.concatenate([np.zeros(n + 1, dtype=np.int32), sense[n:]])
+    Ba = np.zeros((n + 1, n + 1))
+    Ba[:n, :n] = B
+    curv = XI_CURVATURE
+    for _ in range(MAX_INCONSISTENT + 1):
+        Ba[n, n] = curv
+        da, _, flag, info = daqp.solve(Ba, ga, Aa, upper_a, lower_a, sense_a)
+        if flag in _OPTIMAL:
+            da = np.asarray(da)
+            return da[:n], -np.asarray(info["lam"])[n + 1 :], 1.0 - float(da[n])
+        if flag != _INFEASIBLE:
+            return 3
+        curv *= 10.0
+    return 4
+
+
+class SqpResult(NamedTuple):
+    """One run of :func:`run_sqp`.
+
+    Attributes:
+        x: (n,) the last iterate.
+        fun: the objective there.
+        nit, nfev, njev: iterations, function and gradient evaluations.
+        status: the exit status (0: converged; see ``EXIT_MESSAGES``; -1: the callback ended
+            the run); message: its text.
+        success: status == 0.
+        hessian: (n (n + 1) / 2,) the packed LDLᵀ factor of the quasi-Newton Hessian at x:
+            pass it to the next run.
+    """
+
+    x: Array
+    fun: float
+    nit: int
+    nfev: int
+    njev: int
+    status: int
+    message: str
+    success: bool
+    hessian: Array | None
+
+
+def packed_size(n: int) -> int:
+    """Length of the packed LDLᵀ factor of an n x n matrix."""
+    return n * (n + 1) // 2
+
+
+def unpack_ldl(h: Array, n: int) -> tuple[Array, Array]:
+    """(L (n, n) unit lower triangular, D (n,)) of a packed factor ``h`` (column by column:
+    D_jj, then L[j + 1 :, j]; SLSQP's layout, which the sidecars keep)."""
+    L, D, k = np.eye(n), np.zeros(n), 0
+    for j in range(n):
+        D[j] = h[k]
+        L[j + 1 :, j] = h[k + 1 : k + n - j]
+        k += n - j
+    return L, D
+
+
+def pack_ldl(L: Array, D: Array) -> Array:
+    """The packed factor of B = L diag(D) Lᵀ (inverse of :func:`unpack_ldl`)."""
+    n = len(D)
+    return np.concatenate([np.concatenate([[D[j]], L[j + 1 :, j]]) for j in range(n)])
+
+
+def floor_curvature(h: Array, n: int, floor: float = 1.0) -> Array | None:
+    """The packed factor of B with its eigenvalues below ``floor`` raised to it (B from the
+    packed factor h, n variables); None when B's curvatures span so many decades that the
+    floored matrix is not positive definite in floating point (start from the identity)."""
+    L, D = unpack_ldl(h, n)
+    w, V = np.linalg.eigh((L * D) @ L.T)
+    B = (V * np.maximum(w, floor)) @ V.T
+    try:
+        c = np.linalg.cholesky(0.5 * (B + B.T))
+    except np.linalg.LinAlgError:
+        return None
+    d = np.diag(c)
+    if not np.all(np.isfinite(c)) or np.any(d <= 0.0):
+        return None
+    return pack_ldl(c / d, d**2)
+
+
+def usable_hessian(h: Array | None, n: int) -> bool:
+    """Whether ``h`` is a packed factor a run can start from for n variables: the right
+    length, finite, and positive definite (every D_jj > 0)."""
+    if h is None:
+        return False
+    h = np.asarray(h, dtype=float)
+    if h.ndim != 1 or len(h) != packed_size(n) or not np.all(np.isfinite(h)):
+        return False
+    return bool(np.all(unpack_ldl(h, n)[1] > 0))

@@ -1,0 +1,260 @@
+"""The planner's SQP (``dmc.planner.sqp``: SLSQP's method with DAQP for the QP subproblems):
+the solutions of SciPy's SLSQP and the first-order optimality conditions checked on their
+own, the relaxed QP of an inconsistent linearization, the quasi-Newton Hessian carried from
+one run to the next, and the planner's warm starts built on it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import linprog, minimize
+
+from dmc.planner import sqp
+
+
+def _problem():
+    """A small nonlinear programme: Rosenbrock in 4 variables on a ball, one equality."""
+
+    def f(x):
+        return float(np.sum(100.0 * (x[1:] - x[:-1] ** 2) ** 2 + (1 - x[:-1]) ** 2))
+
+    def g(x):
+        d = np.zeros_like(x)
+        d[:-1] = -400.0 * x[:-1] * (x[1:] - x[:-1] ** 2) - 2.0 * (1 - x[:-1])
+        d[1:] += 200.0 * (x[1:] - x[:-1] ** 2)
+        return d
+
+    eq = (lambda x: np.array([x[0] + 2.0 * x[3] - 1.0]), lambda x: np.array([[1.0, 0, 0, 2.0]]))
+    ineq = (lambda x: np.array([2.0 - x @ x]), lambda x: -2.0 * x[None, :])
+    return f, g, eq, ineq
+
+
+def _scipy(f, g, eq, ineq, x0, bounds):
+    return minimize(
+        f,
+        x0,
+        jac=g,
+        method="SLSQP",
+        bounds=bounds,
+        constraints=[
+            {"type": "eq", "fun": eq[0], "jac": eq[1]},
+            {"type": "ineq", "fun": ineq[0], "jac": ineq[1]},
+        ],
+        options={"maxiter": 200, "ftol": 1e-12},
+    )
+
+
+def _kkt_residual(g, eq, ineq, x, bounds, tol=1e-6):
+    """The least |∇f - Σ λ ∇c| over multipliers with the signs KKT asks for (equalities
+    free, binding inequalities and bounds >= 0), found by a linear programme of its own."""
+    rows = [eq[1](x)]
+    free = [True] * len(rows[0])
+    c = ineq[0](x)
+    rows.append(ineq[1](x)[np.abs(c) < tol])
+    free += [False] * int(np.sum(np.abs(c) < tol))
+    for j, (lo, hi) in enumerate(bounds):
+        e = np.eye(len(x))[j]
+        if lo is not None and abs(x[j] - lo) < tol:
+            rows.append(e[None]), free.append(False)
+        if hi is not None and abs(x[j] - hi) < tol:
+            rows.append(-e[None]), free.append(False)
+    G = np.vstack(rows).T  # (n, k): ∇f = G λ
+    k, n = G.shape[1], len(x)
+    # min Σ |r| with r = ∇f - G λ: variables λ (k), r+ (n), r- (n)
+    cost = np.concatenate([np.zeros(k), np.ones(2 * n)])
+    A_eq = np.hstack([G, np.eye(n), -np.eye(n)])
+    lam_bounds = [(None, None) if fr else (0, None) for fr in free]
+    lp = linprog(cost, A_eq=A_eq, b_eq=g(x), bounds=lam_bounds + [(0, None)] * (2 * n))
+    assert lp.success
+    return float(lp.fun)
+
+
+def test_it_solves_what_scipys_slsqp_solves_and_meets_the_kkt_conditions():
+    f, g, eq, ineq = _problem()
+    x0 = np.array([-0.5, 0.8, 0.3, 0.2])
+    bounds = [(-1.5, 1.5), (None, 1.2), (None, None), (-1.0, None)]
+    path = []
+    ours = sqp.run_sqp(f, g, eq, ineq, x0, bounds, 200, 1e-12, callback=path.append)
+    ref = _scipy(f, g, eq, ineq, x0, bounds)
+    assert ours.success and ref.success and ours.status == 0
+    np.testing.assert_allclose(ours.x, ref.x, atol=1e-6)
+    assert ours.nit == len(path) and ours.nit <= ref.nit + 5
+    assert abs(float(eq[0](ours.x)[0])) < 1e-9 and float(ineq[0](ours.x)[0]) > -1e-9
+    # first-order optimal to ~1e-5 of the gradient's size, as SciPy's own solution is
+    scale = float(np.abs(g(ours.x)).sum())
+    assert _kkt_residual(g, eq, ineq, ours.x, bounds) < 1e-5 * scale
+    assert _kkt_residual(g, eq, ineq, ref.x, bounds) < 1e-5 * scale
+    assert len(ours.hessian) == sqp.packed_size(4)
+
+
+def test_a_convex_qp_from_its_exact_hessian_ends_in_one_step():
+    """min ½ xᵀQx + pᵀx with random linear rows: started from Q's own factor, the first QP
+    step is the solution (the KKT conditions, checked independently, hold after it)."""
+    rng = np.random.default_rng(7)
+    n = 6
+    M = rng.normal(size=(n, n))
+    Q = M @ M.T + n * np.eye(n)
+    p = rng.normal(size=n)
+    A_in, b_in = rng.normal(size=(12, n)), rng.uniform(0.1, 1.0, 12)  # A x + b >= 0 holds at 0
+    f = lambda x: 0.5 * x @ Q @ x + p @ x  # noqa: E731
+    g = lambda x: Q @ x + p  # noqa: E731
+    eq = (lambda x: np.array([x.sum() - 0.5]), lambda x: np.ones((1, n)))
+    ineq = (lambda x: A_in @ x + b_in, lambda x: A_in)
+    bounds = [(-2.0, 2.0)] * n
+    c = np.linalg.cholesky(Q)
+    exact = sqp.pack_ldl(c / np.diag(c), np.diag(c) ** 2)
+    ours = sqp.run_sqp(f, g, eq, ineq, np.zeros(n), bounds, 50, 1e-12, hessian=exact)
+    plain = sqp.run_sqp(f, g, eq, ineq, np.zeros(n), bounds, 50, 1e-12)
+    ref = _scipy(f, g, eq, ineq, np.zeros(n), bounds)
+    assert ours.success and ours.nit <= 2 < plain.nit
+    np.testing.assert_allclose(ours.x, ref.x, atol=1e-6)
+    np.testing.assert_allclose(plain.x, ref.x, atol=1e-6)
+    assert _kkt_residual(g, eq, ineq, ours.x, bounds) < 1e-6
+
+
+def test_an_inconsistent_linearization_is_relaxed_and_the_run_goes_on():
+    """At the origin the linearized circle x² + y² = 1 reads -1 = 0 (its gradient vanishes):
+    no step satisfies it. The relaxed QP steps anyway, and the run ends on the circle's point
+    nearest (2, 1), (2, 1) / √5, where SciPy's SLSQP ends too."""
+    f = lambda x: float((x[0] - 2.0) ** 2 + (x[1] - 1.0) ** 2)  # noqa: E731
+    g = lambda x: np.array([2 * (x[0] - 2.0), 2 * (x[1] - 1.0)])  # noqa: E731
+    eq = (lambda x: np.array([x @ x - 1.0]), lambda x: 2.0 * x[None, :])
+    ineq = (lambda x: np.array([x[0] + 5.0]), lambda x: np.array([[1.0, 0.0]]))
+    res = sqp.run_sqp(f, g, eq, ineq, np.zeros(2), [(None, None)] * 2, 100, 1e-12)
+    assert res.success
+    np.testing.assert_allclose(res.x, np.array([2.0, 1.0]) / np.sqrt(5.0), atol=1e-7)
+
+
+def test_an_infeasible_problem_ends_without_success_and_says_why():
+    """x within [0, 1] and x² = 4: no point meets both."""
+    f = lambda x: float(x[0] ** 2)  # noqa: E731
+    g = lambda x: np.array([2 * x[0]])  # noqa: E731
+    eq = (lambda x: np.array([x[0] ** 2 - 4.0]), lambda x: np.array([[2 * x[0]]]))
+    ineq = (lambda x: np.zeros(0), lambda x: np.zeros((0, 1)))
+    res = sqp.run_sqp(f, g, eq, ineq, np.array([0.5]), [(0.0, 1.0)], 30, 1e-10)
+    assert not res.success and res.status in (4, 8, 9)
+    assert res.message == sqp.EXIT_MESSAGES[res.status]
+    assert 0.0 <= res.x[0] <= 1.0
+
+
+def test_the_callback_ends_a_run_at_its_iterate():
+    f, g, eq, ineq = _problem()
+    seen = []
+
+    def stop_at_third(x):
+        seen.append(x)
+        if len(seen) == 3:
+            raise StopIteration
+
+    res = sqp.run_sqp(f, g, eq, ineq, np.array([-0.5, 0.8, 0.3, 0.2]), [(None, None)] * 4,
+                      200, 1e-12, callback=stop_at_third)  # fmt: skip
+    assert res.status == sqp.STOPPED and not res.success and res.nit == 3
+    np.testing.assert_array_equal(res.x, seen[-1])
+
+
+def test_a_carried_hessian_is_used_and_kept_positive_definite():
+    """Restarting near the solution with the run's own factor ends sooner; the factor is
+    positive definite, and a run with no iteration gives back the factor it was given."""
+    f, g, eq, ineq = _problem()
+    x0 = np.array([-0.5, 0.8, 0.3, 0.2])
+    bounds = [(None, None)] * 4
+    first = sqp.run_sqp(f, g, eq, ineq, x0, bounds, 200, 1e-10)
+    near = first.x + np.array([1e-3, -1e-3, 5e-4, 0.0])
+    with_h = sqp.run_sqp(f, g, eq, ineq, near, bounds, 200, 1e-10, hessian=first.hessian)
+    without = sqp.run_sqp(f, g, eq, ineq, near, bounds, 200, 1e-10)
+    np.testing.assert_allclose(with_h.x, first.x, atol=1e-6)
+    assert with_h.nit < without.nit
+    L, D = sqp.unpack_ldl(first.hessian, 4)
+    assert np.all(D > 0)
+    np.testing.assert_allclose(sqp.pack_ldl(L, D), first.hessian)
+    kept = sqp.run_sqp(f, g, eq, ineq, near, bounds, 0, 1e-10, hessian=first.hessian)
+    floored = sqp.floor_curvature(first.hessian, 4)
+    np.testing.assert_allclose(kept.hessian, floored, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "h, ok",
+    [
+        (np.array([1.0, 0.0, 2.0]), True),
+        (np.array([1.0, 5.0, 1e-9]), True),
+        (np.array([1.0, 0.0, 0.0]), False),
+        (np.array([-1.0, 0.0, 1.0]), False),
+        (np.array([1.0, np.nan, 1.0]), False),
+        (np.array([1.0, 0.0]), False),
+        (None, False),
+    ],
+)
+def test_usable_hessian(h, ok):
+    assert sqp.usable_hessian(h, 2) is ok
+
+
+C1_FAR_M = 0.05
+
+
+def test_a_warm_start_carries_the_hessian_through_the_planner(model, paper_plans):
+    """The plan's factor is the one the next solve starts from, and that solve's plan is a
+    full plan (every check of ``check_feasible`` passed) that records where it started."""
+    import importlib
+
+    from dmc import WarmStart, plan
+
+    solve_mod = importlib.import_module("dmc.planner.solve")
+
+    base = paper_plans["C2"]
+    assert base.hessian is not None and base.hessian0 is None
+    assert sqp.usable_hessian(base.hessian, len(base.x))
+    moved = base.scenario.with_(target=tuple(np.add(base.scenario.target, [0.0, 0.01, 0.0])))
+    warm = plan(model, moved, warm_start=base.warm_start)
+    assert warm.report.warm_started
+    np.testing.assert_array_equal(warm.hessian0, base.hessian)
+    np.testing.assert_allclose(warm.trajectory.ee_pos[-1], moved.target, atol=1e-3)
+    # a bare x still warm-starts, from the identity
+    bare = plan(model, moved, warm_start=base.x)
+    assert bare.report.warm_started and bare.hessian0 is None
+    assert isinstance(base.warm_start, WarmStart)
+    # a move further than CARRY_MAX_M: the plan's x, not its curvature
+    far = base.scenario.with_(target=tuple(np.add(base.scenario.target, [0.0, 0.0, C1_FAR_M])))
+    assert C1_FAR_M > solve_mod.CARRY_MAX_M
+    res = plan(model, far.with_(case="C1"), warm_start=paper_plans["C1"].warm_start)
+    assert res.report.warm_started and res.hessian0 is None
+
+
+def test_floor_curvature_raises_only_the_flat_directions():
+    """Eigenvalues below 1 become 1, the others and the eigenvectors stay (a random SPD
+    matrix with a spread spectrum, checked by an independent eigendecomposition)."""
+    rng = np.random.default_rng(3)
+    Q, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    lam = np.array([1e-6, 0.03, 0.5, 1.0, 40.0, 1e9])
+    B = (Q * lam) @ Q.T
+    c = np.linalg.cholesky(B)
+    h = sqp.pack_ldl(c / np.diag(c), np.diag(c) ** 2)
+    L, D = sqp.unpack_ldl(sqp.floor_curvature(h, 6), 6)
+    F = (L * D) @ L.T
+    np.testing.assert_allclose(np.sort(np.linalg.eigvalsh(F)), np.maximum(np.sort(lam), 1.0),
+                               rtol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(F @ Q[:, 4], 40.0 * Q[:, 4], rtol=1e-6, atol=1e-6)
+
+
+def test_a_factor_too_ill_conditioned_to_floor_starts_from_the_identity():
+    """A carried factor whose curvatures span ~600 decades (as a run that failed far from
+    feasibility can leave) is positive definite as stored, but not once multiplied out: the
+    floor gives up (None) and the run starts from the identity instead of raising a
+    LinAlgError to the planner's caller."""
+    n = 4
+    L = np.eye(n)
+    L[1:, 0] = [0.9, -0.7, 0.4]
+    L[3, 2] = 0.8
+    h = sqp.pack_ldl(L, np.array([1e300, 1e-300, 1e200, 1.0]))
+    assert sqp.usable_hessian(h, n)
+    B = (L * np.array([1e300, 1e-300, 1e200, 1.0])) @ L.T
+    with pytest.raises(np.linalg.LinAlgError):  # what the floor used to do with it
+        w, V = np.linalg.eigh(B)
+        np.linalg.cholesky((V * np.maximum(w, 1.0)) @ V.T)
+    assert sqp.floor_curvature(h, n) is None
+    f, g, eq, ineq = _problem()
+    x0 = np.array([-0.5, 0.8, 0.3, 0.2])
+    bounds = [(-1.5, 1.5), (None, 1.2), (None, None), (-1.0, None)]
+    plain = sqp.run_sqp(f, g, eq, ineq, x0, bounds, 100, 1e-10)
+    res = sqp.run_sqp(f, g, eq, ineq, x0, bounds, 100, 1e-10, hessian=h)
+    assert res.success
+    np.testing.assert_array_equal(res.x, plain.x)  # the identity's run, iterate for iterate
