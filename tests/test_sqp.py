@@ -258,3 +258,28 @@ def test_a_factor_too_ill_conditioned_to_floor_starts_from_the_identity():
     res = sqp.run_sqp(f, g, eq, ineq, x0, bounds, 100, 1e-10, hessian=h)
     assert res.success
     np.testing.assert_array_equal(res.x, plain.x)  # the identity's run, iterate for iterate
+
+
+def test_a_qp_that_fails_on_an_ill_conditioned_hessian_is_solved_again_from_the_identity(
+    monkeypatch,
+):
+    """The relaxed QP always has a solution (d = 0, ξ = 1), so a failed one means B (whose
+    curvatures can span 16 decades) defeated the QP solver: the iteration is repeated from
+    the identity and the run still ends at the solution. Here the QP solver is made to
+    fail (DAQP's "cycling" flag) on the first subproblem with a B other than the identity."""
+    f, g, eq, ineq = _problem()
+    x0 = np.array([-0.5, 0.8, 0.3, 0.2])
+    bounds = [(-1.5, 1.5), (None, 1.2), (None, None), (-1.0, None)]
+    real = sqp.daqp.solve
+    failed = []
+
+    def flaky(H, *args, **kw):
+        if not failed and not np.allclose(H, np.eye(len(H))):
+            failed.append(H)
+            return np.zeros(len(H)), 0.0, -2, {"lam": np.zeros(len(args[2]))}
+        return real(H, *args, **kw)
+
+    monkeypatch.setattr(sqp.daqp, "solve", flaky)
+    res = sqp.run_sqp(f, g, eq, ineq, x0, bounds, 200, 1e-12)
+    assert failed and res.success
+    np.testing.assert_allclose(res.x, _scipy(f, g, eq, ineq, x0, bounds).x, atol=1e-6)

@@ -16,8 +16,13 @@ while it stays inconsistent), the L1 merit function f + Σ μ_j |c_j⁻| with μ
 (μ_j + |λ_j|) / 2), the inexact line search (Armijo with 1/10, quadratic interpolation, step
 factor >= 0.1, at most 10 trials), the reset of B to the identity on an ascent direction
 (at most 5 times), and the same convergence tests on ``ftol``. B is kept as a dense matrix,
-so it is read and given directly (``hessian``; packed as SLSQP's LDLᵀ factor for the
-planner's warm starts, :mod:`dmc.planner.slsqp`).
+so it is read at the end and given at the start directly (``hessian``, in SLSQP's packed LDLᵀ
+layout, which the sidecars keep: :func:`pack_ldl`). A given B is trusted for the curvature it
+learnt, not for the flatness: its eigenvalues below the identity's (1) are raised to 1
+(:func:`floor_curvature`), so a warm start never steps further than a cold one would along a
+direction the last run saw as flat (measured with SciPy's SLSQP, median of 8 moves of up to
+2 cm: C1 on short_arm_tilted 0.127 s with the raw factor, 0.058 s floored; C2 on long_arm
+0.113 / 0.085 s).
 """
 
 from __future__ import annotations
@@ -65,12 +70,11 @@ def run_sqp(
     hessian: Array | None = None,
 ) -> SqpResult:
     """Minimise ``fun`` subject to eq(x) = 0 and ineq(x) >= 0 (each a pair of value and
-    Jacobian functions) within ``bounds``, from ``x0`` and, if given and usable, SLSQP's packed
-    LDLᵀ Hessian factor ``hessian`` (curvature floored at the identity's, as
-    :func:`dmc.planner.slsqp.run_slsqp` does). ``callback(x)`` runs after each iteration;
-    raising StopIteration there ends the run at that iterate. Same interface and result as
-    :func:`dmc.planner.slsqp.run_slsqp` (``SqpResult.hessian``: the packed factor at the
-    end)."""
+    Jacobian functions) within ``bounds``, from ``x0`` and, if given and usable, the packed
+    LDLᵀ Hessian factor ``hessian`` (its curvature floored at the identity's; else from the
+    identity). ``callback(x)`` runs after each iteration with the accepted iterate; raising
+    StopIteration there ends the run at that iterate (status ``STOPPED``).
+    ``SqpResult.hessian`` is the packed factor at the end, for the next run."""
     x: Array = np.array(x0, dtype=float)
     n = len(x)
     lo = np.array([-INF if a is None or not np.isfinite(a) else a for a, _ in bounds], float)
@@ -103,6 +107,12 @@ def run_sqp(
             break
         step = _search_direction(B, g, A, c, meq, lo - x, hi - x)
         if isinstance(step, int):
+            # the relaxed QP always has d = 0, ξ = 1: a failure is B's conditioning (its
+            # curvatures can span 16 decades), so try again from the identity
+            if resets < MAX_RESETS and not np.array_equal(B, np.eye(n)):
+                resets += 1
+                B = np.eye(n)
+                continue
             status = step
             break
         s, lam, h4 = step
@@ -143,7 +153,7 @@ def run_sqp(
         g, A = jacobians(x)
         njev += 1
         B_new = _bfgs(B, s, g - A.T @ lam - v_old)
-        B = np.eye(n) if B_new is None else B_new  # a singular update: from the identity
+        B = np.eye(n) if B_new is None else B_new  # a failed update: from the identity
         if not _call(callback, x):
             status = STOPPED
             break
@@ -215,7 +225,7 @@ def _search_direction(
     or the exit status when there is none: 4 if even the relaxed QP is infeasible, 3 if DAQP
     stopped for another reason."""
     n, m = len(g), len(c)
-    sense = np.zeros(n + m, dtype=np.int32)
+    sense = np.full(n + m, _INEQ, dtype=np.int32)
     sense[n : n + meq] = _EQ
     upper = np.concatenate([d_hi, -c])
     upper[n + meq :] = INF
@@ -231,7 +241,7 @@ def _search_direction(
     ga = np.append(g, 0.0)
     upper_a = np.concatenate([np.append(d_hi, 1.0), upper[n:]])
     lower_a = np.concatenate([np.append(d_lo, 0.0), lower[n:]])
-    sense_a = np.concatenate([np.zeros(n + 1, dtype=np.int32), sense[n:]])
+    sense_a = np.concatenate([np.full(n + 1, _INEQ, dtype=np.int32), sense[n:]])
     Ba = np.zeros((n + 1, n + 1))
     Ba[:n, :n] = B
     curv = XI_CURVATURE
