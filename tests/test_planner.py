@@ -296,9 +296,32 @@ def test_an_infeasible_answer_says_which_starts_were_tried(model):
 
     with pytest.raises(
         InfeasiblePlanError,
-        match="starts tried: the case's initial guess, the joint path of the flyable C1 plan",
+        match="starts tried: the case's initial guess, the joint path of the flyable C1 plan, "
+        "SciPy's SLSQP from the case's initial guess",
     ):
         plan(model, s)
+
+
+def test_when_the_sqp_finds_no_plan_scipys_slsqp_is_tried_before_no_plan(model, monkeypatch):
+    """The last try before "no plan" is SciPy's own SLSQP (the two optimizers part ways on
+    C2's long runs and each finds plans the other misses). Here the SQP is replaced by one that
+    never moves: the plan comes from SciPy's SLSQP, passes every check, and says so."""
+    import importlib
+
+    from dmc.planner.sqp import SqpResult
+
+    solve_mod = importlib.import_module("dmc.planner.solve")
+
+    def stuck(fun, grad, eq, ineq, x0, bounds, maxiter, ftol, callback=None, hessian=None):
+        return SqpResult(x0, fun(x0), maxiter, 1, 1, 9, "Iteration limit reached", False, None)
+
+    monkeypatch.setattr(solve_mod, "run_sqp", stuck)
+    s = PAPER_SCENARIO.with_(case="C1")
+    res = plan(model, s)
+    assert solve_mod.LAST_TRY in res.report.message
+    assert res.metrics.final_position_error_m < 1e-3
+    assert res.metrics.min_clearance_m >= s.clearance - 5e-4
+    assert res.hessian is None  # SciPy does not give its Hessian
 
 
 def test_c3_across_a_singular_configuration_is_refused(variant_models):

@@ -49,7 +49,7 @@ from dmc.metrics import Metrics, plan_metrics
 from dmc.planner.problem import Evaluation, Problem
 from dmc.planner.scenario import Scenario
 from dmc.planner.screening import limit_thresholds, screen_items, screen_limits
-from dmc.planner.sqp import run_sqp
+from dmc.planner.sqp import run_scipy_slsqp, run_sqp
 from dmc.trajectory import Trajectory
 
 POS_TOL = 1e-3  # [m] eq. (5)
@@ -235,6 +235,7 @@ def solve(
     t_start: float | None = None,
     until_feasible: bool = False,
     hessian: NDArray | None = None,
+    optimizer: str = "sqp",
 ) -> PlanResult:
     """Run SLSQP with exact gradients from ``problem.x0``; verify; return the plan.
 
@@ -258,6 +259,8 @@ def solve(
             solve x0 came from; None or unusable: the identity). Every further run of this
             solve (the re-runs after the dense check, a finer grid) goes on from the last
             run's factor.
+        optimizer: ``"sqp"`` (``dmc.planner.sqp.run_sqp``: SLSQP's method with DAQP) or
+            ``"scipy-slsqp"`` (SciPy's own SLSQP; no Hessian carried).
     Raises:
         InfeasiblePlanError: no plan meets the constraints (see module docstring).
         CancelledError: the progress callback asked to stop.
@@ -269,7 +272,9 @@ def solve(
     warm0, spent = warm_started, np.zeros(3, dtype=int)  # the runs' counts before the last
     while True:
         try:
-            res = _solve_on_grid(prob, progress, maxiter, warm_started, t0, until_feasible, hessian)
+            res = _solve_on_grid(
+                prob, progress, maxiter, warm_started, t0, until_feasible, hessian, optimizer
+            )
         except InfeasiblePlanError as exc:
             x, steps = exc.x, len(prob.t_opt) - 1
             if exc.report is not None:
@@ -345,8 +350,12 @@ def _solve_on_grid(
     t0: float,
     until_feasible: bool,
     hessian: NDArray | None,
+    optimizer: str = "sqp",
 ) -> PlanResult:
     """One solve on the problem's own grid (see :func:`solve`)."""
+    if optimizer not in OPTIMIZERS:
+        raise ValueError(f"optimizer {optimizer!r} is not one of {list(OPTIMIZERS)}")
+    run = run_sqp if optimizer == "sqp" else run_scipy_slsqp  # looked up now (tests swap it)
     it = [0]
     stopped = [False]
 
@@ -384,9 +393,7 @@ def _solve_on_grid(
     for _ in range(MAX_ROUNDS):
         stopped[0] = False
         best[:] = [None, np.inf]
-        res = run_sqp(
-            fun, grad, eq, ineq, x, problem.bounds(), maxiter, FTOL, callback=cb, hessian=h
-        )
+        res = run(fun, grad, eq, ineq, x, problem.bounds(), maxiter, FTOL, callback=cb, hessian=h)
         x, h = res.x, res.hessian  # a re-run goes on with the curvature learnt so far
         nit, nfev, njev = nit + res.nit, nfev + res.nfev, njev + res.njev
         dense = dense_clearance(problem, x)
@@ -639,8 +646,9 @@ def plan(
     would try have failed too: a warm start that leads nowhere is followed by the case's own
     initial guess, and that by the other one (the straight joint path, or the joint path of
     the flyable C1 plan, which detours around the chaser's body and joint limits; C4 follows
-    it exactly with its null-space term). The error raised is the first start's, saying what
-    else was tried. Requests refused before solving (out of reach, inside the body, a case
+    it exactly with its null-space term), and last by SciPy's own SLSQP from the case's guess
+    (``LAST_TRY``: on C2's long runs the two optimizers part ways and each finds plans the
+    other misses). The error raised is the first start's, saying what else was tried. Requests refused before solving (out of reach, inside the body, a case
     that cannot match the orientation) are refused at once. ``fallback=False`` (a live
     preview) solves once, from the warm start if there is one, with no second tries."""
     from dmc.planner.problem import build_problem
@@ -680,6 +688,19 @@ def plan(
             return solve(build_problem(model, scenario, start=other), t_start=t0, **kw)
         except InfeasiblePlanError:
             tried.append(START_NAMES[other])
+    if first.report is not None:
+        # the two optimizers part ways on C2's long runs, and each finds plans the other
+        # misses (measured: of 7 grasp points near the paper's, 3 planned by the SQP, 4 by
+        # SciPy's SLSQP, one of them only by it)
+        try:
+            res = solve(build_problem(model, scenario), t_start=t0, optimizer="scipy-slsqp", **kw)
+        except InfeasiblePlanError:
+            tried.append(LAST_TRY)
+        else:
+            r = res.report
+            starts = ", ".join(tried)
+            note = f"{r.message.strip()}; by {LAST_TRY} (the SQP found none from {starts})"
+            return res._replace(report=r._replace(message=note))
     raise InfeasiblePlanError(
         first.constraint,
         first.violation,
@@ -689,6 +710,9 @@ def plan(
     )
 
 
+OPTIMIZERS = ("sqp", "scipy-slsqp")
+#: the last try before "no plan": SciPy's SLSQP from the case's initial guess
+LAST_TRY = "SciPy's SLSQP from the case's initial guess"
 START_NAMES = {
     "straight": "the straight joint path",
     "flyable": "the joint path of the flyable C1 plan",

@@ -33,6 +33,7 @@ from typing import NamedTuple
 import daqp
 import numpy as np
 from numpy.typing import NDArray
+from scipy.optimize import minimize
 
 Array = NDArray[np.floating]
 
@@ -159,6 +160,52 @@ def run_sqp(
             break
     message = EXIT_MESSAGES.get(status, "stopped by the callback")
     return SqpResult(x, f, min(nit, maxiter), nfev, njev, status, message, status == 0, _packed(B))
+
+
+def run_scipy_slsqp(
+    fun: Callable[[Array], float],
+    grad: Callable[[Array], Array],
+    eq: tuple[Callable[[Array], Array], Callable[[Array], Array]],
+    ineq: tuple[Callable[[Array], Array], Callable[[Array], Array]],
+    x0: Array,
+    bounds: Sequence[tuple[float | None, float | None]],
+    maxiter: int,
+    ftol: float,
+    callback: Callable[[Array], None] | None = None,
+    hessian: Array | None = None,
+) -> SqpResult:
+    """The same problem through ``scipy.optimize.minimize(method="SLSQP")`` (Kraft's own
+    code, its QPs by NNLS), from the identity (``hessian`` is not used; none is returned):
+    the planner's last try before it answers "no plan". The two take the same iterates on
+    short runs; on C2's long ones they part ways, and each finds plans the other misses."""
+    stopped = []
+
+    def cb(xk: Array) -> None:
+        if callback is not None:
+            try:
+                callback(np.asarray(xk))
+            except StopIteration:
+                stopped.append(np.array(xk, dtype=float))
+                raise
+
+    res = minimize(
+        fun,
+        np.asarray(x0, dtype=float),
+        jac=grad,
+        method="SLSQP",
+        bounds=bounds,
+        constraints=[
+            {"type": "eq", "fun": eq[0], "jac": eq[1]},
+            {"type": "ineq", "fun": ineq[0], "jac": ineq[1]},
+        ],
+        callback=cb,
+        options={"maxiter": maxiter, "ftol": ftol},
+    )
+    status = STOPPED if stopped else int(res.status)
+    return SqpResult(
+        np.asarray(res.x, dtype=float), float(res.fun), int(res.nit), int(res.nfev),
+        int(getattr(res, "njev", 0)), status, str(res.message), status == 0, None,
+    )  # fmt: skip
 
 
 def _call(callback: Callable[[Array], None] | None, x: Array) -> bool:
