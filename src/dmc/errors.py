@@ -54,7 +54,8 @@ class InfeasiblePlanError(PlanningError):
         report: the solver report of the best attempt (or ``None`` if decided before solving).
         x: the solver's last iterate (its scaled control points), or ``None``: a start for a
             next attempt at a nearby request (the dashboard's live re-planning uses it).
-        hessian: SLSQP's packed Hessian factor at x (``dmc.planner.sqp``), or ``None``.
+        hessian: the optimizer's packed Hessian factor at x (``dmc.planner.sqp``), or
+            ``None``.
     """
 
     def __init__(

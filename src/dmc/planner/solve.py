@@ -648,9 +648,10 @@ def plan(
     the flyable C1 plan, which detours around the chaser's body and joint limits; C4 follows
     it exactly with its null-space term), and last by SciPy's own SLSQP from the case's guess
     (``LAST_TRY``: on C2's long runs the two optimizers part ways and each finds plans the
-    other misses). The error raised is the first start's, saying what else was tried. Requests refused before solving (out of reach, inside the body, a case
-    that cannot match the orientation) are refused at once. ``fallback=False`` (a live
-    preview) solves once, from the warm start if there is one, with no second tries."""
+    other misses). The error raised is the first start's, saying what else was tried.
+    Requests refused before solving (out of reach, inside the body, a case that cannot match
+    the orientation) are refused at once. ``fallback=False`` (a live preview) solves once,
+    from the warm start if there is one, with no second tries."""
     from dmc.planner.problem import build_problem
 
     t0 = time.perf_counter()
