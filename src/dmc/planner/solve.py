@@ -693,8 +693,10 @@ def plan(
         # the two optimizers part ways on C2's long runs, and each finds plans the other
         # misses (measured: of 7 grasp points near the paper's, 3 planned by the SQP, 4 by
         # SciPy's SLSQP, one of them only by it)
+        # the case's own start again: its x0 and reaching configuration, not searched anew
+        again = build_problem(model, scenario, prob.x0, reach_hint=prob.q_reach)
         try:
-            res = solve(build_problem(model, scenario), t_start=t0, optimizer="scipy-slsqp", **kw)
+            res = solve(again, t_start=t0, optimizer="scipy-slsqp", **kw)
         except InfeasiblePlanError:
             tried.append(LAST_TRY)
         else:

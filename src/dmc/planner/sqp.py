@@ -91,9 +91,9 @@ def run_sqp(
         A = np.vstack([np.reshape(eq[1](x), (-1, n)), np.reshape(ineq[1](x), (-1, n))])
         return g, np.ascontiguousarray(A, dtype=float)
 
+    meq = len(np.atleast_1d(eq[0](x)))
     f, c = values(x)
     g, A = jacobians(x)
-    meq = len(np.atleast_1d(eq[0](x)))
     m = len(c)
     nfev = njev = 1
     B = _start_matrix(hessian, n)
@@ -142,12 +142,13 @@ def run_sqp(
             x = x0_it + s
             f, c = values(x)
             nfev += 1
-            dmerit = f + float(mu @ _violations(c, meq)) - merit0
+            viol = _violations(c, meq)
+            dmerit = f + float(mu @ viol) - merit0
             if dmerit <= h3 / 10.0 or trials > MAX_TRIALS:
                 break
             alpha = max(h3 / (2.0 * (h3 - dmerit)), ALPHA_MIN)
             h3, s = alpha * h3, alpha * s
-        if (abs(f - f0) < acc or np.linalg.norm(s) < acc) and _violations(c, meq).sum() < acc:
+        if (abs(f - f0) < acc or np.linalg.norm(s) < acc) and viol.sum() < acc:
             status = 0
             _call(callback, x)
             break
