@@ -20,6 +20,7 @@ from dmc.collision import (
 from dmc.geometry import Primitive, box_signed_distance, primitive_trimesh
 from dmc.model import ASSETS_DIR
 from dmc.momentum import dmc_kinematics
+from dmc.rotations import matrix_from_wxyz
 from dmc.target import DEFAULT_TARGET_BODY, target_pose
 
 S = np.linspace(0.0, 1.0, 4001)
@@ -241,7 +242,7 @@ def outside_min_clearance(path, scenario, every: int = 2):
     return best
 
 
-def test_plans_pass_an_outside_mesh_check(paper_plans, tmp_path):
+def test_plans_pass_an_outside_mesh_check(paper_plans, model, tmp_path):
     """The paper's scenario in C1-C4 with the default 5 cm clearance: coal on the meshes,
     placed by Pinocchio from the exported CSV, finds no contact and at least the margin
     (less 1 mm) between every pair that may not touch."""
@@ -253,6 +254,14 @@ def test_plans_pass_an_outside_mesh_check(paper_plans, tmp_path):
         assert d >= res.scenario.clearance - 1e-3, (case, d, pair, t)
         # the planner's own reading (exact capsules) agrees that the margin is kept
         assert res.metrics.min_clearance_m >= res.scenario.clearance - 5e-4
+        # and its per-sample column is the least distance over every pair at each sample
+        tr = res.trajectory
+        cm = collision_model(model, res.scenario.target_body)
+        r_g0 = dmc_kinematics(model, np.asarray(res.scenario.q0_arm)).r_g_rel
+        D = signed_distances(
+            cm, model, tr.q_arm, matrix_from_wxyz(tr.target_wxyz), tr.target_pos, r_g0
+        )
+        np.testing.assert_allclose(tr.min_clearance, D.min(axis=1), atol=1e-12)
 
 
 def test_a_live_preview_stops_early_and_still_passes_the_outside_checks(
@@ -353,7 +362,8 @@ def test_pruned_dense_check_finds_the_brute_force_minimum(model, rng):
     """The dense check skips (interval, pair) combinations by a bound on how far each body can
     have moved; on random motions (apart, grazing and through the bodies, the target spinning
     or still) its least distance, pair and time equal the minimum over every pair at every
-    sample."""
+    sample; its least distance at each anchor (the output samples, which the trajectory's
+    clearance column takes) equals the minimum over every pair there."""
     from conftest import random_arm
     from dmc.collision import dense_least_clearance, least_clearance
     from dmc.rotations import exp_so3
@@ -376,12 +386,46 @@ def test_pruned_dense_check_finds_the_brute_force_minimum(model, rng):
         spin = rng.normal(size=3) * (0.02 if k % 2 else 0.0)
         R_t = np.stack([exp_so3(spin * tk) @ R0 for tk in t])
         p_t = np.broadcast_to(p0, (len(t), 3)) + (rng.normal(size=3) * 0.3 if k % 3 == 0 else 0)
-        full = least_clearance(cm, t, signed_distances(cm, model, q, R_t, p_t, r_g0))
+        D = signed_distances(cm, model, q, R_t, p_t, r_g0)
+        full = least_clearance(cm, t, D)
         fast = dense_least_clearance(cm, model, t, q, R_t, p_t, r_g0, 10)
         assert fast.min_m == full.min_m
+        np.testing.assert_array_equal(fast.at_anchors, D[::10].min(axis=1))
         assert (fast.pair, fast.t_s) == (full.pair, full.t_s)
         kinds.add("through" if full.min_m < 0 else "apart")
     assert kinds == {"through", "apart"}
+
+
+def test_distances_below_a_threshold_match_brute_force(model, rng):
+    """``distances_below`` skips (sample, pair) combinations that the bodies' motion since the
+    nearest anchor cannot bring below the threshold: on random motions (apart, grazing and
+    through the bodies) every distance below the threshold is there, exactly, and every one
+    it leaves out (+inf) is above it."""
+    from conftest import random_arm
+    from dmc.collision import distances_below
+
+    cm = collision_model(model, DEFAULT_TARGET_BODY)
+    r_g0 = dmc_kinematics(model, np.asarray(PAPER_SCENARIO.q0_arm)).r_g_rel
+    R0, p0 = target_pose(np.asarray(PAPER_SCENARIO.target))
+    t = np.linspace(0.0, 20.0, 103)  # 102 intervals: the last stride is shorter
+    skipped = 0
+    for k in range(8):
+        knots = random_arm(rng, model, 4)
+        if k % 2 == 0:
+            knots = np.asarray(PAPER_SCENARIO.q0_arm) + rng.uniform(-0.2, 0.2, (4, 7))
+        tau = np.linspace(0.0, 3.0, len(t))
+        i = np.minimum(tau.astype(int), 2)
+        s = (tau - i) ** 2 * (3 - 2 * (tau - i))
+        q = knots[i] + s[:, None] * (knots[i + 1] - knots[i])
+        R_t, p_t = np.broadcast_to(R0, (len(t), 3, 3)), np.broadcast_to(p0, (len(t), 3))
+        full = signed_distances(cm, model, q, R_t, p_t, r_g0)
+        for thr, stride in ((0.1, 10), (0.3, 4), (-0.01, 7)):
+            D = distances_below(cm, model, q, R_t, p_t, r_g0, thr, stride)
+            kept = np.isfinite(D)
+            np.testing.assert_array_equal(D[kept], full[kept])
+            assert np.all(full[~kept] > thr)
+            skipped += int((~kept).sum())
+    assert skipped > 0
 
 
 @pytest.mark.parametrize("case", ("C1", "C4"))

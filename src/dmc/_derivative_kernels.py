@@ -47,9 +47,11 @@ def arm_state_jac(
     dJs,
     dpe,
     drg,
+    with_js,
 ):
     """:func:`dmc._kernels.arm_state` of a real q (7,) plus its derivatives in the angles:
-    dHt (3,7,7), dJs (3,7,7), dpe (3,7) [m/rad] (r_h rel.), drg (3,7) [m/rad] (r_g rel.)."""
+    dHt (3,7,7), dJs (3,7,7), dpe (3,7) [m/rad] (r_h rel.), drg (3,7) [m/rad] (r_g rel.);
+    dJs is left as it is unless ``with_js`` (eq. (3)'s rollout needs dHt only)."""
     R = np.zeros((7, 3, 3))
     p = np.zeros((7, 3))
     k_ax = np.zeros((7, 3))
@@ -159,6 +161,8 @@ def arm_state_jac(
             _cross(rel, dlever, b)
             for i in range(3):
                 dHt[i, k, j] = a[i] + Mk * b[i]
+            if not with_js:
+                continue
             # J*[:, k] = k_k x e, e = r_h - p_k - (F_k - M_k p_k) / w
             for i in range(3):
                 e[i] = p_ee[i] - p[k, i] - (Fj[k, i] - Mk * p[k, i]) / w
@@ -312,7 +316,7 @@ def kinematics_jac_batch(Q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_
     for n in range(N):
         arm_state_jac(
             Q[n], Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
-            Ht[n], Js[n], pe, rg, dHt[n], dJs[n], dpe, drg,
+            Ht[n], Js[n], pe, rg, dHt[n], dJs[n], dpe, drg, True,
         )  # fmt: skip
         for i in range(3):
             rel[n, i] = pe[i] - rg[i]
@@ -413,7 +417,7 @@ def rollout_wheels_sens(
             idx = 4 * n + s
             arm_state_jac(
                 ys, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
-                Ht, Js, pe, rg, dHt, dJs, dpe, drg,
+                Ht, Js, pe, rg, dHt, dJs, dpe, drg, False,
             )  # fmt: skip
             zz = Z[idx] if has_z else empty
             rates_jac(Ht, dHt, Ht_br, U[idx], zz, mode, piv, kk[s], Fq, A, Nm)

@@ -34,13 +34,14 @@ def _clamp01(x):
 
 @njit(cache=True, nogil=True)
 def seg_seg_sq(p1, q1, p2, q2):
-    """Squared distance [m^2] between segments p1-q1 and p2-q2 (each (3,))."""
-    d1 = q1 - p1
-    d2 = q2 - p2
-    r = p1 - p2
-    a = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]
-    e = d2[0] * d2[0] + d2[1] * d2[1] + d2[2] * d2[2]
-    f = d2[0] * r[0] + d2[1] * r[1] + d2[2] * r[2]
+    """Squared distance [m^2] between segments p1-q1 and p2-q2 (each (3,)); scalar
+    arithmetic throughout (no temporary arrays: this runs for every pair at every sample)."""
+    d1x, d1y, d1z = q1[0] - p1[0], q1[1] - p1[1], q1[2] - p1[2]
+    d2x, d2y, d2z = q2[0] - p2[0], q2[1] - p2[1], q2[2] - p2[2]
+    rx, ry, rz = p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2]
+    a = d1x * d1x + d1y * d1y + d1z * d1z
+    e = d2x * d2x + d2y * d2y + d2z * d2z
+    f = d2x * rx + d2y * ry + d2z * rz
     zero = 0.0 * a
     eps = 1e-14
     if a.real <= eps and e.real <= eps:
@@ -50,12 +51,12 @@ def seg_seg_sq(p1, q1, p2, q2):
         s = zero
         t = _clamp01(f / e)
     else:
-        c = d1[0] * r[0] + d1[1] * r[1] + d1[2] * r[2]
+        c = d1x * rx + d1y * ry + d1z * rz
         if e.real <= eps:
             t = zero
             s = _clamp01(-c / a)
         else:
-            b = d1[0] * d2[0] + d1[1] * d2[1] + d1[2] * d2[2]
+            b = d1x * d2x + d1y * d2y + d1z * d2z
             denom = a * e - b * b
             if denom.real > 1e-12 * a.real * e.real:
                 s = _clamp01((b * f - c * e) / denom)
@@ -68,11 +69,10 @@ def seg_seg_sq(p1, q1, p2, q2):
             elif t.real > 1.0:
                 t = zero + 1.0
                 s = _clamp01((b - c) / a)
-    acc = zero
-    for i in range(3):
-        g = r[i] + d1[i] * s - d2[i] * t
-        acc += g * g
-    return acc
+    gx = rx + d1x * s - d2x * t
+    gy = ry + d1y * s - d2y * t
+    gz = rz + d1z * s - d2z * t
+    return zero + gx * gx + gy * gy + gz * gz
 
 
 @njit(cache=True, nogil=True)
@@ -104,10 +104,19 @@ def _inside_sd(a, d, h, s):
 def seg_box_sd(a, b, h):
     """Least signed distance [m] from segment a-b (box frame, each (3,)) to the box with half
     extents h (3,) centred at the origin; negative when the segment enters the box."""
-    d = b - a
+    return _seg_box_sd(a, b, h, np.empty(23, dtype=a.dtype))
+
+
+@njit(cache=True, nogil=True)
+def _seg_box_sd(a, b, h, work):
+    """:func:`seg_box_sd` with its scratch space ``work`` (23,) of a's dtype given (the
+    kernels run it for every pair at every sample: no allocation per call)."""
+    d = work[0:3]
+    for i in range(3):
+        d[i] = b[i] - a[i]
     zero = 0.0 * a[0]
     # breakpoints of the piecewise quadratic outside distance: p_i(s) = +-h_i
-    bp = np.empty(8, dtype=a.dtype)
+    bp = work[3:11]
     nb = 0
     bp[nb] = zero
     nb += 1
@@ -161,8 +170,8 @@ def seg_box_sd(a, b, h):
     if best.real > 1e-30:
         return np.sqrt(best)
     # the segment touches or enters the box: minimise max of six affine functions of s
-    al = np.empty(6, dtype=a.dtype)
-    be = np.empty(6, dtype=a.dtype)
+    al = work[11:17]
+    be = work[17:23]
     for i in range(3):
         al[2 * i] = a[i] - h[i]
         be[2 * i] = d[i]
@@ -247,8 +256,9 @@ def _place(R, p, shapes, A, Bc, BR, Bo):
 
 
 @njit(cache=True, nogil=True)
-def _pair_distance(n, shapes, A, Bc, BR, Bo, a_l, b_l):
-    """Signed distance [m] of pair n from the placed primitives."""
+def _pair_distance(n, shapes, A, Bc, BR, Bo, a_l, b_l, work):
+    """Signed distance [m] of pair n from the placed primitives (a_l, b_l (3,), work (23,):
+    scratch space)."""
     cap_r, box_h = shapes[3], shapes[7]
     pair_kind, pair_i, pair_j = shapes[8], shapes[9], shapes[10]
     i = pair_i[n]
@@ -264,7 +274,7 @@ def _pair_distance(n, shapes, A, Bc, BR, Bo, a_l, b_l):
             acc_b += BR[j, l, r] * (Bc[i, l] - Bo[j, l])
         a_l[r] = acc_a
         b_l[r] = acc_b
-    return seg_box_sd(a_l, b_l, box_h[j]) - cap_r[i]
+    return _seg_box_sd(a_l, b_l, box_h[j], work) - cap_r[i]
 
 
 @njit(cache=True, nogil=True)
@@ -292,11 +302,121 @@ def clearances(Q, tR, tp, r_g0, arm, shapes):
     Bo = np.zeros((K, 3), dt)
     a_l = np.zeros(3, dt)
     b_l = np.zeros(3, dt)
+    work = np.zeros(23, dt)
     for m in range(M):
         _frames(Q[m], tR[m], tp[m], r_g0, arm, R, p)
         _place(R, p, shapes, A, Bc, BR, Bo)
         for n in range(P):
-            D[m, n] = _pair_distance(n, shapes, A, Bc, BR, Bo, a_l, b_l)
+            D[m, n] = _pair_distance(n, shapes, A, Bc, BR, Bo, a_l, b_l, work)
+    return D
+
+
+@njit(cache=True, nogil=True)
+def _all_frames(Q, tR, tp, r_g0, arm):
+    """:func:`_frames` at each of the M real configurations Q (M, 7): Rs (M, 9, 3, 3), ps
+    (M, 9, 3)."""
+    M = Q.shape[0]
+    Rs = np.zeros((M, 9, 3, 3))
+    ps = np.zeros((M, 9, 3))
+    for m in range(M):
+        _frames(Q[m], tR[m], tp[m], r_g0, arm, Rs[m], ps[m])
+    return Rs, ps
+
+
+@njit(cache=True, nogil=True)
+def _scratch(shapes):
+    """Scratch space of :func:`_place` and :func:`_pair_distance` (real): A, Bc (C, 3), BR
+    (K, 3, 3), Bo (K, 3), a_l, b_l (3,), work (23,)."""
+    C = shapes[0].shape[0]
+    K = shapes[4].shape[0]
+    return (
+        np.zeros((C, 3)), np.zeros((C, 3)), np.zeros((K, 3, 3)), np.zeros((K, 3)),
+        np.zeros(3), np.zeros(3), np.zeros(23),
+    )  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def _interval_motion(Rs, ps, m0, m1, rho, delta):
+    """delta (2, 9) [m]: how far each frame's primitives move at the configurations strictly
+    between m0 and m1 from their place at m0 (row 0) and at m1 (row 1): the frame origin's
+    displacement plus 2 sin(θ/2) ρ_f for its rotation θ (frames Rs (M, 9, 3, 3), ps (M, 9, 3);
+    ρ (9,) the farthest point of each frame's primitives from its origin)."""
+    for e in range(2):
+        ma = m0 if e == 0 else m1
+        for f in range(9):
+            worst = 0.0
+            for m in range(m0 + 1, m1):
+                dp = 0.0
+                tr = 0.0  # trace of R(m) R(ma)^T
+                for i in range(3):
+                    dp += (ps[m, f, i] - ps[ma, f, i]) ** 2
+                    for j in range(3):
+                        tr += Rs[m, f, i, j] * Rs[ma, f, i, j]
+                chord = np.sqrt(max(0.0, 3.0 - tr))  # |R - R_a| = 2 sin(θ/2)
+                v = np.sqrt(dp) + chord * rho[f]
+                if v > worst:
+                    worst = v
+            delta[e, f] = worst
+
+
+@njit(cache=True, nogil=True)
+def _pair_frames(shapes):
+    """The kernel frames (P,), (P,) of each pair's two primitives."""
+    cap_body, box_body = shapes[0], shapes[4]
+    pair_kind, pair_i, pair_j = shapes[8], shapes[9], shapes[10]
+    P = pair_kind.shape[0]
+    fi = np.zeros(P, np.int64)
+    fj = np.zeros(P, np.int64)
+    for n in range(P):
+        fi[n] = cap_body[pair_i[n]]
+        fj[n] = cap_body[pair_j[n]] if pair_kind[n] == 0 else box_body[pair_j[n]]
+    return fi, fj
+
+
+@njit(cache=True, nogil=True)
+def clearances_below(Q, tR, tp, r_g0, arm, shapes, stride, rho, thr):
+    """:func:`clearances` (M, P) [m] where a distance may be below ``thr`` [m]; +inf where it
+    is sure not to be (real Q only). Every pair is evaluated at every ``stride``-th
+    configuration and at the last (the anchors); between two anchors a pair is evaluated only
+    if its distance at either of them, less how far its two frames can have moved from there
+    (the bound of :func:`least_clearance_dense`), is at most ``thr``."""
+    M = Q.shape[0]
+    P = shapes[8].shape[0]
+    Rs, ps = _all_frames(Q, tR, tp, r_g0, arm)
+    A, Bc, BR, Bo, a_l, b_l, work = _scratch(shapes)
+    D = np.full((M, P), np.inf)
+    n_anchor = (M - 2) // stride + 2  # 0, stride, 2 stride, ... and M - 1
+    anchors = np.zeros(n_anchor, np.int64)
+    for k in range(n_anchor - 1):
+        anchors[k] = k * stride
+    anchors[n_anchor - 1] = M - 1
+    for k in range(n_anchor):
+        m = anchors[k]
+        _place(Rs[m], ps[m], shapes, A, Bc, BR, Bo)
+        for n in range(P):
+            D[m, n] = _pair_distance(n, shapes, A, Bc, BR, Bo, a_l, b_l, work)
+    fi, fj = _pair_frames(shapes)
+    delta = np.zeros((2, 9))
+    cand = np.zeros(P, np.int64)
+    for k in range(n_anchor - 1):
+        m0, m1 = anchors[k], anchors[k + 1]
+        if m1 - m0 < 2:
+            continue
+        _interval_motion(Rs, ps, m0, m1, rho, delta)
+        n_cand = 0
+        for n in range(P):
+            lb0 = D[m0, n] - delta[0, fi[n]] - delta[0, fj[n]]
+            lb1 = D[m1, n] - delta[1, fi[n]] - delta[1, fj[n]]
+            if max(lb0, lb1) <= thr:
+                cand[n_cand] = n
+                n_cand += 1
+        for m in range(m0 + 1, m1):
+            if n_cand == 0:
+                break
+            _place(Rs[m], ps[m], shapes, A, Bc, BR, Bo)
+            for c in range(n_cand):
+                n = cand[c]
+                D[m, n] = _pair_distance(n, shapes, A, Bc, BR, Bo, a_l, b_l, work)
     return D
 
 
@@ -313,26 +433,16 @@ def least_clearance_dense(Q, tR, tp, r_g0, arm, shapes, stride, rho):
     two convex shapes changes by at most the sum of their displacements. So a pair whose
     distance at either anchor, less the two frames' δ, exceeds the least distance found at
     the anchors cannot hold the minimum inside the interval and is skipped there.
-    Returns (least distance [m], its pair, its configuration index).
+    Returns (least distance [m], its pair, its configuration index, the least distance at
+    each anchor (M // stride + 1,) [m]).
     """
     M = Q.shape[0]
     P = shapes[8].shape[0]
-    C = shapes[0].shape[0]
-    K = shapes[4].shape[0]
-    cap_body, box_body = shapes[0], shapes[4]
-    pair_kind, pair_i, pair_j = shapes[8], shapes[9], shapes[10]
-    Rs = np.zeros((M, 9, 3, 3))
-    ps = np.zeros((M, 9, 3))
-    for m in range(M):
-        _frames(Q[m], tR[m], tp[m], r_g0, arm, Rs[m], ps[m])
-    A = np.zeros((C, 3))
-    Bc = np.zeros((C, 3))
-    BR = np.zeros((K, 3, 3))
-    Bo = np.zeros((K, 3))
-    a_l = np.zeros(3)
-    b_l = np.zeros(3)
+    Rs, ps = _all_frames(Q, tR, tp, r_g0, arm)
+    A, Bc, BR, Bo, a_l, b_l, work = _scratch(shapes)
     n_anchor = (M - 1) // stride + 1
     Da = np.zeros((n_anchor, P))
+    at_anchor = np.full(n_anchor, np.inf)
     best = np.inf
     best_n = 0
     best_m = 0
@@ -340,35 +450,18 @@ def least_clearance_dense(Q, tR, tp, r_g0, arm, shapes, stride, rho):
         m = k * stride
         _place(Rs[m], ps[m], shapes, A, Bc, BR, Bo)
         for n in range(P):
-            d = _pair_distance(n, shapes, A, Bc, BR, Bo, a_l, b_l)
+            d = _pair_distance(n, shapes, A, Bc, BR, Bo, a_l, b_l, work)
             Da[k, n] = d
+            if d < at_anchor[k]:
+                at_anchor[k] = d
             if d < best:
                 best, best_n, best_m = d, n, m
-    fi = np.zeros(P, np.int64)  # the frames of each pair's two primitives
-    fj = np.zeros(P, np.int64)
-    for n in range(P):
-        fi[n] = cap_body[pair_i[n]]
-        fj[n] = cap_body[pair_j[n]] if pair_kind[n] == 0 else box_body[pair_j[n]]
+    fi, fj = _pair_frames(shapes)
     delta = np.zeros((2, 9))
     cand = np.zeros(P, np.int64)
     for k in range(n_anchor - 1):
         m0 = k * stride
-        for e in range(2):  # displacement within the interval from each of its anchors
-            ma = m0 + e * stride
-            for f in range(9):
-                worst = 0.0
-                for m in range(m0 + 1, m0 + stride):
-                    dp = 0.0
-                    tr = 0.0  # trace of R(m) R(ma)^T
-                    for i in range(3):
-                        dp += (ps[m, f, i] - ps[ma, f, i]) ** 2
-                        for j in range(3):
-                            tr += Rs[m, f, i, j] * Rs[ma, f, i, j]
-                    chord = np.sqrt(max(0.0, 3.0 - tr))  # |R - R_a| = 2 sin(θ/2)
-                    v = np.sqrt(dp) + chord * rho[f]
-                    if v > worst:
-                        worst = v
-                delta[e, f] = worst
+        _interval_motion(Rs, ps, m0, m0 + stride, rho, delta)
         n_cand = 0
         for n in range(P):
             lb0 = Da[k, n] - delta[0, fi[n]] - delta[0, fj[n]]
@@ -382,10 +475,10 @@ def least_clearance_dense(Q, tR, tp, r_g0, arm, shapes, stride, rho):
             _place(Rs[m], ps[m], shapes, A, Bc, BR, Bo)
             for c in range(n_cand):
                 n = cand[c]
-                d = _pair_distance(n, shapes, A, Bc, BR, Bo, a_l, b_l)
+                d = _pair_distance(n, shapes, A, Bc, BR, Bo, a_l, b_l, work)
                 if d < best:
                     best, best_n, best_m = d, n, m
-    return best, best_n, best_m
+    return best, best_n, best_m, at_anchor
 
 
 @njit(cache=True, nogil=True)
@@ -495,14 +588,16 @@ def sphere_clearances(Q, items_m, items_p, tR, tp, r_g0, arm, shapes):
             fb = cap_body[cj]
             _point_row(R, p, fb, cap_a, cj, pts, 1)
             _point_row(R, p, fb, cap_b, cj, pts, 2)
-            dd = a1 - a0
-            L2 = dd[0] * dd[0] + dd[1] * dd[1] + dd[2] * dd[2]
+            dd0, dd1, dd2 = a1[0] - a0[0], a1[1] - a0[1], a1[2] - a0[2]
+            L2 = dd0 * dd0 + dd1 * dd1 + dd2 * dd2
             t = 0.0
             if L2 > 1e-18:
-                t = ((c[0] - a0[0]) * dd[0] + (c[1] - a0[1]) * dd[1] + (c[2] - a0[2]) * dd[2]) / L2
+                t = ((c[0] - a0[0]) * dd0 + (c[1] - a0[1]) * dd1 + (c[2] - a0[2]) * dd2) / L2
                 t = min(1.0, max(0.0, t))
+            x[0] = a0[0] + t * dd0
+            x[1] = a0[1] + t * dd1
+            x[2] = a0[2] + t * dd2
             for i in range(3):
-                x[i] = a0[i] + t * dd[i]
                 nrm[i] = c[i] - x[i]
             dist = np.sqrt(nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2] + TINY)
             for i in range(3):

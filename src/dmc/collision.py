@@ -278,6 +278,41 @@ def signed_distances(
     return D.reshape(*batch, len(sel))
 
 
+def distances_below(
+    cm: CollisionModel,
+    model: ChaserModel,
+    q_arm: Array,
+    R_inertial_target: Array,
+    p_inertial_target: Array,
+    r_g0: Array,
+    threshold: float,
+    stride: int = 10,
+) -> Array:
+    """:func:`signed_distances` (N, P) [m] along a motion (arm angles (N, 7) [rad], target
+    poses (N, 3, 3), (N, 3) [m]) wherever a distance may be below ``threshold`` [m], and +inf
+    where it is sure not to be: every pair at every ``stride``-th sample and the last, and
+    between those only the pairs that the motion since the nearest of them could have brought
+    down to the threshold (``_distance_kernels.clearances_below``; the bound of
+    :func:`dense_least_clearance`). For picking what comes near, at a fraction of the cost."""
+    motion = _motion(cm, model, q_arm, R_inertial_target, p_inertial_target, r_g0)
+    return _distance_kernels.clearances_below(
+        *motion, int(stride), frame_radii(cm), float(threshold)
+    )
+
+
+def _motion(
+    cm: CollisionModel, model: ChaserModel, q_arm: Array, R_t: Array, p_t: Array, r_g0: Array
+) -> tuple:
+    """The motion kernels' first arguments: (Q (N, 7), target poses (N, 3, 3), (N, 3), r_g0,
+    the arm's constants, the shapes), real and contiguous."""
+    f = np.ascontiguousarray
+    arm, shapes = _shapes(cm, model)
+    return (
+        f(q_arm, dtype=float), f(R_t, dtype=float), f(p_t, dtype=float),
+        np.asarray(r_g0, dtype=float), arm, shapes,
+    )  # fmt: skip
+
+
 def _shapes(cm: CollisionModel, model: ChaserModel, sel: Array | None = None) -> tuple:
     """The kernels' (arm constants, shapes and pairs) tuples (``sel``: a subset of the pairs)."""
     k = kernel_constants(model)
@@ -334,12 +369,15 @@ class Clearance(NamedTuple):
         min_m: [m] least signed distance over every pair and time.
         pair: the two body names; parts: the two primitive names.
         t_s: [s] when.
+        at_anchors: (K,) [m] the least distance over every pair at each ``stride``-th time,
+            when :func:`dense_least_clearance` computed it (else None).
     """
 
     min_m: float
     pair: tuple[str, str]
     parts: tuple[str, str]
     t_s: float
+    at_anchors: Array | None = None
 
 
 def least_clearance(cm: CollisionModel, t: Array, D: Array) -> Clearance:
@@ -376,16 +414,11 @@ def dense_least_clearance(
     every pair at every ``stride``-th sample, and between those only the pairs that the
     motion since the nearest of them could have brought down to the least distance found
     (``_distance_kernels.least_clearance_dense``; the same value, far fewer evaluations)."""
-    q = np.ascontiguousarray(q_arm, dtype=float)
-    if (len(q) - 1) % stride:
-        raise ValueError(f"{len(q)} samples are not a whole number of intervals of {stride}")
-    tR = np.ascontiguousarray(R_inertial_target, dtype=float)
-    tp = np.ascontiguousarray(p_inertial_target, dtype=float)
-    arm, shapes = _shapes(cm, model)
-    d, p, n = _distance_kernels.least_clearance_dense(
-        q, tR, tp, np.asarray(r_g0, dtype=float), arm, shapes, stride, frame_radii(cm)
-    )
-    return Clearance(float(d), cm.pair_bodies[p], cm.pair_parts[p], float(t[n]))
+    if (len(q_arm) - 1) % stride:
+        raise ValueError(f"{len(q_arm)} samples are not a whole number of intervals of {stride}")
+    motion = _motion(cm, model, q_arm, R_inertial_target, p_inertial_target, r_g0)
+    d, p, n, at_anchors = _distance_kernels.least_clearance_dense(*motion, stride, frame_radii(cm))
+    return Clearance(float(d), cm.pair_bodies[p], cm.pair_parts[p], float(t[n]), at_anchors)
 
 
 def clearance_by(cm: CollisionModel, D: Array, key: str = "group") -> dict[str, Array]:

@@ -14,7 +14,7 @@ from dmc.capture import capture_errors, target_motion
 from dmc.collision import Clearance, collision_model, least_clearance, trajectory_distances
 from dmc.model import ChaserModel
 from dmc.planner.scenario import Scenario
-from dmc.rollout import free_floating_attitude, joint_state
+from dmc.rollout import base_angular_velocity, base_attitude, joint_state
 from dmc.rotations import rotation_angle
 from dmc.trajectory import Trajectory
 
@@ -62,7 +62,7 @@ class Metrics(NamedTuple):
 def base_attitude_deviation(model: ChaserModel, traj: Trajectory) -> np.ndarray:
     """(N,) [rad] rotation angle of the base implied by momentum conservation (L = 0)."""
     q, dq = joint_state(traj)
-    return rotation_angle(free_floating_attitude(model, traj.t, q, dq).R)
+    return rotation_angle(base_attitude(traj.t, base_angular_velocity(model, q, dq)))
 
 
 def sample_clearance(model: ChaserModel, scenario: Scenario, traj: Trajectory) -> Clearance:

@@ -138,6 +138,17 @@ class FreeFloatingBase(NamedTuple):
     omega: Array
 
 
+def base_attitude(t: Array, omega: Array) -> Array:
+    """R_inertial_base (N, 3, 3) from the identity at t[0] for base angular velocities omega
+    (N, 3) [rad/s] (base frame) at times t (N,) [s]: R_{k+1} = R_k Exp(Δt (ω_k + ω_{k+1}) / 2)."""
+    step = exp_so3(np.diff(t)[:, None] * 0.5 * (omega[:-1] + omega[1:]))  # (N - 1, 3, 3)
+    R = np.empty((len(t), 3, 3))
+    R[0] = np.eye(3)
+    for k in range(len(t) - 1):
+        R[k + 1] = R[k] @ step[k]
+    return R
+
+
 def free_floating_attitude(model: ChaserModel, t: Array, q: Array, dq: Array) -> FreeFloatingBase:
     """Base attitude and position that L = 0, P = 0 produce for sampled joint motion.
 
@@ -147,11 +158,7 @@ def free_floating_attitude(model: ChaserModel, t: Array, q: Array, dq: Array) ->
         t: (N,) [s]; q, dq: (N, n) joint angles and rates (arm and wheels).
     """
     omega = base_angular_velocity(model, q, dq)
-    step = exp_so3(np.diff(t)[:, None] * 0.5 * (omega[:-1] + omega[1:]))  # (N - 1, 3, 3)
-    R = np.empty((len(t), 3, 3))
-    R[0] = np.eye(3)
-    for k in range(len(t) - 1):
-        R[k + 1] = R[k] @ step[k]
+    R = base_attitude(t, omega)
     c_rel = center_of_mass(model, link_poses(model, q))  # in base frame, base at origin
     p = c_rel[0] - np.einsum("nij,nj->ni", R, c_rel)
     return FreeFloatingBase(R, p, omega)

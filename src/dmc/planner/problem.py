@@ -89,6 +89,7 @@ MAX_OPT_STEPS = 200  # RK4 steps the optimizer integrates eq. (3) with (C2-C4)
 #: (the paper's C2 differs from a 4x finer integration by 2e-7 rad; its optimizer's own
 #: 100 steps by 2e-3 rad, 0.5 mm at the grasp point)
 DENSE = 10
+MEMO_SIZE = 8  # evaluations (and decoded motions) a problem keeps, the newest
 
 
 class Evaluation(NamedTuple):
@@ -288,6 +289,8 @@ class Problem:
         key = (x_var.tobytes(), jacobian)
         if key in self._memo:
             return self._memo[key]
+        if (key[0], True) in self._memo:  # the values are those of the derivatives' evaluation
+            return self._memo[(key[0], True)]
         x = self.full(x_var)
         dqdx = None
         if jacobian and self.case == "C1":
@@ -323,8 +326,8 @@ class Problem:
                 d_eq=ev.d_eq[:, free],
                 d_ineq=ev.d_ineq[:, free],
             )
-        if len(self._memo) > 8:
-            self._memo.clear()
+        if len(self._memo) >= MEMO_SIZE:  # forget the oldest
+            del self._memo[next(iter(self._memo))]
         self._memo[key] = ev
         return ev
 
@@ -723,10 +726,14 @@ class Problem:
         )
 
     # -- decoding ------------------------------------------------------------------------
-    def trajectory(self, x: Array) -> Trajectory:
+    def trajectory(self, x: Array, min_clearance: Array | None = None) -> Trajectory:
         """The state trajectory of x on the output samples (section 4.1's rollout), with the
-        target pose, grasp point, end-effector attitude and least clearance at each sample."""
+        target pose, grasp point, end-effector attitude and least clearance at each sample
+        (``min_clearance`` (N,) [m] if already known: the dense check's at its anchors, which
+        are these samples)."""
         s, model = self.scenario, self.model
+        if min_clearance is not None and len(min_clearance) != len(self.t):
+            raise ValueError(f"min_clearance has {len(min_clearance)} values, not {len(self.t)}")
         blocks = self._blocks(x)
         B_t, A_t = self._basis_at(self.t)
         q0_rw = np.asarray(s.q0_rw, dtype=float)
@@ -754,7 +761,9 @@ class Problem:
             grasp_pos=g_pos,
             grasp_vel=g_vel,
             ee_wxyz=wxyz_from_matrix(R_ee),
-            min_clearance=self.distances(traj.q_arm, self.t).min(axis=1),
+            min_clearance=self.distances(traj.q_arm, self.t).min(axis=1)
+            if min_clearance is None
+            else np.asarray(min_clearance, dtype=float),
         )
 
     def rate_functions(self, x: Array) -> list:

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from dmc.collision import CHAIN_INFLATION, sphere_distances
+from dmc.collision import CHAIN_INFLATION, distances_below, sphere_distances
 
 if TYPE_CHECKING:
     from dmc.planner.problem import Problem
@@ -51,11 +51,14 @@ def screen_items(prob: Problem, x: Array, keep: Array | None = None) -> Array:
     # a sphere stands out of the capsule it covers by at most CHAIN_INFLATION, so its distance
     # is below thr only where the capsule's exact one is below thr + CHAIN_INFLATION: the
     # cheaper exact model picks the (sample, pair) items worth a sphere distance
-    exact = prob.distances(q, t)  # (N, P_exact)
+    R_t, p_t = prob.target_poses(t)
+    # (N, P_exact), +inf where sure to be beyond the threshold
+    exact = distances_below(
+        prob.collision, prob.model, q, R_t, p_t, prob.r_g0, thr + CHAIN_INFLATION
+    )
     cand = np.argwhere(exact[:, prob.chains.pair_parent] < thr + CHAIN_INFLATION)
     near = np.zeros((len(t), prob.chains.n_pairs), dtype=bool)
     if len(cand):
-        R_t, p_t = prob.target_poses(t)
         D = sphere_distances(prob.chains, prob.model, q, cand, R_t, p_t, prob.r_g0)[0]
         near[cand[:, 0], cand[:, 1]] = D < thr
     wide = near.copy()

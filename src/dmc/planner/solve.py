@@ -441,7 +441,7 @@ def _checked(
     """The plan of x with its report, if it passes :func:`check_feasible` (which raises).
     ``hessians``: SLSQP's last factor and the one it started from."""
     ev = problem.evaluate(x)
-    traj = problem.trajectory(x)
+    traj = problem.trajectory(x, dense.at_anchors)  # the dense check's anchors: the samples
     report = SolverReport(
         bool(res.success) or stopped,
         int(res.status),
