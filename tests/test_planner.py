@@ -181,11 +181,22 @@ def test_problem_is_inspectable_and_gradients_exact(model, case):
 @pytest.mark.parametrize("case", ("C2", "C3", "C4"))
 def test_rollout_sensitivities_match_finite_differences(model, case):
     """The RK4 sensitivities dφ_m/dx that the wheel cases' gradients are built from, against
-    central differences of the plain rollout (angles at every sample, every 4th entry of x)."""
+    central differences of the plain rollout (angles at every sample, every 4th entry of x).
+    The kinematics both rollouts keep from their nodes are those of the angles there."""
+    from dmc._derivative_kernels import kinematics_jac_batch
+    from dmc.momentum import dmc_kinematics, kernel_constants
+
     prob = build_problem(model, PAPER_SCENARIO.with_(case=case, n_knots=5))
     x = prob.x0 + 0.01 * np.random.default_rng(2).normal(size=prob.nx)
-    q, S = prob._rollout_sens(prob._blocks(x), prob.t_opt)
+    q, S, *at_nodes = prob._rollout_sens(prob._blocks(x), prob.t_opt)
     np.testing.assert_allclose(q, prob.q_opt(x), atol=1e-12)
+    ref = kinematics_jac_batch(np.ascontiguousarray(q), *kernel_constants(model)[1:])
+    for got, want in zip(at_nodes, ref, strict=True):
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-14)
+    q_plain, K = prob._rollout([C[None] for C in prob._blocks(x)], prob.t_opt)
+    K_ref = dmc_kinematics(model, q_plain[0])
+    for got, want in zip(K, K_ref, strict=True):
+        np.testing.assert_allclose(got[0], want, rtol=1e-12, atol=1e-14)
     h = 1e-6
     for k in range(0, prob.nx, 4):
         e = np.zeros(prob.nx)

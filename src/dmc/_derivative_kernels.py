@@ -298,6 +298,23 @@ def rates_jac(Ht, dHt, Ht_br, u, z, mode, piv, out, Fq, Au, Nz):
 
 
 @njit(cache=True, nogil=True)
+def _node_jac(
+    q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
+    Ht, Js, dHt, dJs, rel, drel, pe, rg, dpe, drg,
+):  # fmt: skip
+    """:func:`arm_state_jac` with J*'s derivative at q, and r_h - r_g rel. (3,) with its
+    derivative (3, 7) (pe, rg, dpe, drg: scratch)."""
+    arm_state_jac(
+        q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
+        Ht, Js, pe, rg, dHt, dJs, dpe, drg, True,
+    )  # fmt: skip
+    for i in range(3):
+        rel[i] = pe[i] - rg[i]
+        for j in range(7):
+            drel[i, j] = dpe[i, j] - drg[i, j]
+
+
+@njit(cache=True, nogil=True)
 def kinematics_jac_batch(Q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w):
     """:func:`arm_state_jac` at each of the N configurations Q (N,7): H̃_bm (N,3,7), J*
     (N,3,7), their angle derivatives dHt, dJs (N,3,7,7), r_h - r_g rel. (N,3) [m] (the end
@@ -314,14 +331,10 @@ def kinematics_jac_batch(Q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_
     dpe = np.zeros((3, 7))
     drg = np.zeros((3, 7))
     for n in range(N):
-        arm_state_jac(
+        _node_jac(
             Q[n], Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
-            Ht[n], Js[n], pe, rg, dHt[n], dJs[n], dpe, drg, True,
+            Ht[n], Js[n], dHt[n], dJs[n], rel[n], drel[n], pe, rg, dpe, drg,
         )  # fmt: skip
-        for i in range(3):
-            rel[n, i] = pe[i] - rg[i]
-            for j in range(7):
-                drel[n, i, j] = dpe[i, j] - drg[i, j]
     return Ht, Js, dHt, dJs, rel, drel
 
 
@@ -375,7 +388,9 @@ def rollout_wheels_sens(
     U: (4N, 3) wheel rates at the stage times; Z: (4N, 7) null-space rates or (0, 7);
     Bst: (4N, M1) basis values at the stage times for the M1 free control points;
     x = [C_r (M1, 3) row-major, C_z (M1, 7) row-major if Z is not empty].
-    Returns Q (N+1, 7), S (N+1, 7, nx).
+    Returns Q (N+1, 7), S (N+1, 7, nx) and, at the N+1 nodes (each step's first stage
+    evaluates them there), :func:`kinematics_jac_batch`'s H̃_bm, J*, dHt, dJs, r_h - r_g rel.
+    and its derivative.
     """
     N = h.shape[0]
     M1 = Bst.shape[1]
@@ -383,6 +398,12 @@ def rollout_wheels_sens(
     nx = M1 * 3 + (M1 * 7 if has_z else 0)
     Q = np.zeros((N + 1, 7))
     S = np.zeros((N + 1, 7, nx))
+    Htn = np.zeros((N + 1, 3, 7))
+    Jsn = np.zeros((N + 1, 3, 7))
+    dHtn = np.zeros((N + 1, 3, 7, 7))
+    dJsn = np.zeros((N + 1, 3, 7, 7))
+    rel = np.zeros((N + 1, 3))
+    drel = np.zeros((N + 1, 3, 7))
     Ht = np.zeros((3, 7))
     Js = np.zeros((3, 7))
     pe = np.zeros(3)
@@ -415,12 +436,19 @@ def rollout_wheels_sens(
                     for c in range(nx):
                         Ss[j, c] = Sy[j, c] + fac * dk[s - 1, j, c]
             idx = 4 * n + s
-            arm_state_jac(
-                ys, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
-                Ht, Js, pe, rg, dHt, dJs, dpe, drg, False,
-            )  # fmt: skip
             zz = Z[idx] if has_z else empty
-            rates_jac(Ht, dHt, Ht_br, U[idx], zz, mode, piv, kk[s], Fq, A, Nm)
+            if s == 0:  # at the node: everything kept
+                _node_jac(
+                    ys, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
+                    Htn[n], Jsn[n], dHtn[n], dJsn[n], rel[n], drel[n], pe, rg, dpe, drg,
+                )  # fmt: skip
+                rates_jac(Htn[n], dHtn[n], Ht_br, U[idx], zz, mode, piv, kk[s], Fq, A, Nm)
+            else:
+                arm_state_jac(
+                    ys, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
+                    Ht, Js, pe, rg, dHt, dJs, dpe, drg, False,
+                )  # fmt: skip
+                rates_jac(Ht, dHt, Ht_br, U[idx], zz, mode, piv, kk[s], Fq, A, Nm)
             for r in range(7):
                 for c in range(nx):
                     acc = 0.0
@@ -445,7 +473,11 @@ def rollout_wheels_sens(
                     h[n] / 6.0 * (dk[0, j, c] + 2.0 * dk[1, j, c] + 2.0 * dk[2, j, c] + dk[3, j, c])
                 )
                 S[n + 1, j, c] = Sy[j, c]
-    return Q, S
+    _node_jac(
+        y, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
+        Htn[N], Jsn[N], dHtn[N], dJsn[N], rel[N], drel[N], pe, rg, dpe, drg,
+    )  # fmt: skip
+    return Q, S, Htn, Jsn, dHtn, dJsn, rel, drel
 
 
 @njit(cache=True, nogil=True)

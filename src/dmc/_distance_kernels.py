@@ -539,10 +539,11 @@ def _point_jacobian(frame, x, p, k_ax, JG, sign, G):
 
 
 @njit(cache=True, nogil=True)
-def sphere_clearances(Q, items_m, items_p, tR, tp, r_g0, arm, shapes):
-    """Signed distances D (I,) [m] and their gradients G (I, 7) [m/rad] for the items
-    (configuration items_m[k] of Q (M, 7), pair items_p[k]) of a sphere-chain model (every
-    pair's first shape is a sphere on an arm link). Items must be sorted by configuration.
+def sphere_clearances(Q, items_m, items_p, tR, tp, r_g0, arm, shapes, gradient):
+    """Signed distances D (I,) [m] and (if ``gradient``, else zeros) their gradients G (I, 7)
+    [m/rad] for the items (configuration items_m[k] of Q (M, 7), pair items_p[k]) of a
+    sphere-chain model (every pair's first shape is a sphere on an arm link). Items must be
+    sorted by configuration.
 
     The distances (sphere to box, sphere to capsule) are continuously differentiable where the
     sphere's centre lies outside the other shape's core; their gradient is the unit normal at
@@ -641,6 +642,8 @@ def sphere_clearances(Q, items_m, items_p, tR, tp, r_g0, arm, shapes):
                 nrm[i] = acc
                 x[i] = c[i] - nrm[i] * sd  # the closest point on the box (witness)
             D[it] = sd - cap_r[ci]
+        if not gradient:
+            continue
         for i in range(3):
             for j in range(7):
                 G[i, j] = 0.0

@@ -286,12 +286,18 @@ def rollout_wheels(
 
     U: (B, 4N, 3) wheel rates at the RK4 stage times (t_k, t_k+h/2, t_k+h/2, t_k+h) of each
     step k; Z: (B, 4N, 7) or (B, 0, 0) null-space rates; h: (N,) steps [s].
-    Returns Q (B, N+1, 7).
+    Returns Q (B, N+1, 7) and :func:`arm_state` at the N+1 nodes (each step's first stage
+    evaluates it there): H̃_bm (B, N+1, 3, 7), J* (B, N+1, 3, 7), r_h rel. and r_g rel.
+    (B, N+1, 3).
     """
     B = U.shape[0]
     N = h.shape[0]
     dt = U.dtype
     Q = np.zeros((B, N + 1, 7), dt)
+    Htn = np.zeros((B, N + 1, 3, 7), dt)
+    Jsn = np.zeros((B, N + 1, 3, 7), dt)
+    pen = np.zeros((B, N + 1, 3), dt)
+    rgn = np.zeros((B, N + 1, 3), dt)
     for b in range(B):
         Ht = np.zeros((3, 7), dt)
         Js = np.zeros((3, 7), dt)
@@ -312,12 +318,23 @@ def rollout_wheels(
                     fac = h[n] * (0.5 if s < 3 else 1.0)
                     for j in range(7):
                         ys[j] = y[j] + fac * kk[s - 1, j]
+                zz = Z[b, 4 * n + s] if Z.shape[1] > 0 else empty
+                if s == 0:  # at the node: kept
+                    arm_state(
+                        ys, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
+                        Htn[b, n], Jsn[b, n], pen[b, n], rgn[b, n],
+                    )  # fmt: skip
+                    arm_rates(Htn[b, n], Ht_br, U[b, 4 * n], zz, mode, piv, kk[s])
+                    continue
                 arm_state(
                     ys, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w, Ht, Js, pe, rg
                 )
-                zz = Z[b, 4 * n + s] if Z.shape[1] > 0 else empty
                 arm_rates(Ht, Ht_br, U[b, 4 * n + s], zz, mode, piv, kk[s])
             for j in range(7):
                 y[j] += h[n] / 6.0 * (kk[0, j] + 2.0 * kk[1, j] + 2.0 * kk[2, j] + kk[3, j])
                 Q[b, n + 1, j] = y[j]
-    return Q
+        arm_state(
+            y, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
+            Htn[b, N], Jsn[b, N], pen[b, N], rgn[b, N],
+        )  # fmt: skip
+    return Q, Htn, Jsn, pen, rgn

@@ -333,7 +333,8 @@ def sphere_distances(
     R_inertial_target: Array,
     p_inertial_target: Array,
     r_g0: Array,
-) -> tuple[Array, Array]:
+    gradient: bool = True,
+) -> tuple[Array, Array | None]:
     """Distances and their exact gradients for chosen (configuration, pair) items of a
     sphere-chain model (``collision_model(..., chains=True)``).
 
@@ -343,15 +344,17 @@ def sphere_distances(
         R_inertial_target, p_inertial_target: (3, 3), (3,) [m] target pose, or (M, 3, 3),
             (M, 3) one per configuration.
         r_g0: (3,) [m] the chaser's centre of mass.
+        gradient: whether to compute G.
     Returns:
-        D (I,) [m] signed distances; G (I, 7) [m/rad] their derivatives by the arm angles.
+        D (I,) [m] signed distances; G (I, 7) [m/rad] their derivatives by the arm angles
+        (None without ``gradient``).
     """
     Q = np.ascontiguousarray(q_arm, dtype=float)
     M = Q.shape[0]
     tR = np.ascontiguousarray(np.broadcast_to(R_inertial_target, (M, 3, 3)), dtype=float)
     tp = np.ascontiguousarray(np.broadcast_to(p_inertial_target, (M, 3)), dtype=float)
     items = np.asarray(items, dtype=np.int64).reshape(-1, 2)
-    return _distance_kernels.sphere_clearances(
+    D, G = _distance_kernels.sphere_clearances(
         Q,
         np.ascontiguousarray(items[:, 0]),
         np.ascontiguousarray(items[:, 1]),
@@ -359,7 +362,9 @@ def sphere_distances(
         tp,
         np.asarray(r_g0, dtype=float),
         *_shapes(cm, model),
+        bool(gradient),
     )
+    return D, G if gradient else None
 
 
 class Clearance(NamedTuple):

@@ -55,7 +55,7 @@ from dmc.dmc_maps import (
 from dmc.errors import InfeasiblePlanError
 from dmc.kinematics import link_poses
 from dmc.model import ChaserModel
-from dmc.momentum import dmc_kinematics, kernel_constants
+from dmc.momentum import DmcKinematics, dmc_kinematics, kernel_constants
 from dmc.planner.guess import check_reachable
 from dmc.planner.profiles import RateBasis
 from dmc.planner.refusals import check_grasp_point, check_start_clearance
@@ -352,14 +352,21 @@ class Problem:
         if key not in self._memo:
             n = (len(self.t) - 1) * self.substeps + 1
             t = np.linspace(0.0, self.scenario.t_f, n)
-            self._memo[key] = (t, self.q_opt(x, t))
+            if self.case == "C1":
+                self._memo[key] = (t, self.q_opt(x, t))
+            else:  # the rollout's own kinematics at its nodes are kept with it
+                q, K = self._rollout([C[None] for C in self._blocks(x)], t)
+                self._memo[key] = (t, q[0])
+                self._memo[("fine K", key[1])] = DmcKinematics(*(a[0] for a in K))
         return self._memo[key]
 
     def _fine_kinematics(self, x: Array):
         """``dmc_kinematics`` along :meth:`fine_motion` (kept with it)."""
         key = ("fine K", np.asarray(x, dtype=float).tobytes())
         if key not in self._memo:
-            self._memo[key] = dmc_kinematics(self.model, self.fine_motion(x)[1])
+            q = self.fine_motion(x)[1]
+            if key not in self._memo:  # (C1, or forgotten)
+                self._memo[key] = dmc_kinematics(self.model, q)
         return self._memo[key]
 
     def fine_arm_rates(self, x: Array) -> Array:
@@ -421,7 +428,7 @@ class Problem:
         blocks = self._blocks(x)
         if self.case == "C1":
             return np.asarray(self.scenario.q0_arm) + self.basis.integrals(t) @ blocks[0]
-        return self._rollout([C[None] for C in blocks], t)[0]
+        return self._rollout([C[None] for C in blocks], t)[0][0]
 
     def distances(
         self, q: Array, t: ArrayLike, pairs: Array | None = None, chains: bool = False
@@ -451,8 +458,8 @@ class Problem:
             return np.zeros(0), np.zeros((0, self.nx)) if jacobian else None
         margin = self.scenario.clearance + self.clearance_pad
         R_t, p_t = self.target_poses(self.t_opt)
-        D, G = sphere_distances(self.chains, self.model, q, items, R_t, p_t, self.r_g0)
-        if not jacobian:
+        D, G = sphere_distances(self.chains, self.model, q, items, R_t, p_t, self.r_g0, jacobian)
+        if G is None:
             return D - margin, None
         n = np.ascontiguousarray(items[:, 0])
         if self.case == "C1":
@@ -508,8 +515,7 @@ class Problem:
             )
         else:
             blocks = self.control_points(X)
-            q = self._rollout(blocks, t)
-            K = dmc_kinematics(model, q)
+            q, K = self._rollout(blocks, t)
             _, dq = self._wheel_case_rates(K, self._basis_at(t)[0], blocks)
             u_out = np.einsum("nm,bmj->bnj", self._basis_at(self.t)[0], blocks[0])
             tau = model.wheel_spin_inertia * np.diff(u_out, axis=1) / s.dt
@@ -612,14 +618,13 @@ class Problem:
         s, model = self.scenario, self.model
         t = self.t_opt
         blocks = self._blocks(x)
-        q, S = self._rollout_sens(blocks, t)
+        # the angles, their sensitivities, and the kinematics with their angle derivatives
+        # at the nodes (the samples)
+        q, S, Ht_bm, J_star, dHt, dJs, rel, drel = self._rollout_sens(blocks, t)
         B_t = self._basis_at(t)[0]
         u = B_t @ blocks[0]
         z = B_t @ blocks[1] if self.case == "C4" else None
         consts = kernel_constants(model)
-        Ht_bm, J_star, dHt, dJs, rel, drel = _derivative_kernels.kinematics_jac_batch(
-            np.ascontiguousarray(q), *consts[1:]
-        )
         mode, piv = self._kernel_mode()
         dq, Ddq_q, A, Pn = _derivative_kernels.rates_jac_batch(
             Ht_bm,
@@ -684,8 +689,11 @@ class Problem:
             d_ineq = np.vstack([d_ineq, np.einsum("nk,nkx->nx", dratio, S[1:])])
         return Evaluation(obj, eq, ineq, d_obj, d_eq, d_ineq), q, S
 
-    def _rollout_sens(self, blocks: list[Array], t: Array) -> tuple[Array, Array]:
-        """φ_m (len(t), 7) from eq. (3) by RK4 on grid t and its sensitivity (len(t), 7, nx)."""
+    def _rollout_sens(self, blocks: list[Array], t: Array) -> tuple[Array, ...]:
+        """φ_m (len(t), 7) from eq. (3) by RK4 on grid t, its sensitivity (len(t), 7, nx),
+        and at the nodes H̃_bm, J* (len(t), 3, 7), their angle derivatives (len(t), 3, 7, 7),
+        r_h - r_g rel. (len(t), 3) and its derivative (len(t), 3, 7)
+        (``_derivative_kernels.rollout_wheels_sens``)."""
         stage_t = _stage_times(t)
         Bst = self._basis_at(stage_t)[0]
         U = np.ascontiguousarray(Bst @ blocks[0])
@@ -710,8 +718,9 @@ class Problem:
         piv = np.asarray(self.pivots if self.pivots is not None else (0, 1, 2), dtype=np.int64)
         return mode, piv
 
-    def _rollout(self, blocks: list[Array], t: Array) -> Array:
-        """Arm angles (B, len(t), 7) from eq. (3) by RK4 on grid t, for B copies of the profiles."""
+    def _rollout(self, blocks: list[Array], t: Array) -> tuple[Array, DmcKinematics]:
+        """Arm angles (B, len(t), 7) from eq. (3) by RK4 on grid t, for B copies of the
+        profiles, and ``dmc_kinematics`` there (each RK4 step evaluates it at its node)."""
         stage_t = _stage_times(t)
         Bst = self._basis_at(stage_t)[0]
         U = np.ascontiguousarray(np.einsum("nm,bmj->bnj", Bst, blocks[0]))
@@ -721,9 +730,12 @@ class Problem:
             Z = np.zeros((U.shape[0], 0, 0), dtype=U.dtype)
         mode, piv = self._kernel_mode()
         q0 = np.asarray(self.scenario.q0_arm, dtype=U.dtype)
-        return _kernels.rollout_wheels(
-            q0, U, Z, np.diff(t), mode, piv, *kernel_constants(self.model)
+        consts = kernel_constants(self.model)
+        Q, Ht_bm, J_star, p_ee, r_g = _kernels.rollout_wheels(
+            q0, U, Z, np.diff(t), mode, piv, *consts
         )
+        Ht_br = np.broadcast_to(consts[0], (*Q.shape[:-1], 3, 3))
+        return Q, DmcKinematics(Ht_bm, Ht_br, J_star, p_ee, r_g)
 
     # -- decoding ------------------------------------------------------------------------
     def trajectory(self, x: Array, min_clearance: Array | None = None) -> Trajectory:
@@ -748,7 +760,8 @@ class Problem:
             # same steps as dmc.rollout.rollout_wheel_rates on that grid, which the tests
             # compare it with), at the output samples
             q = self.fine_motion(x)[1][:: self.substeps]
-            u, dq = self._wheel_case_rates(dmc_kinematics(model, q), B_t, blocks)
+            K = DmcKinematics(*(a[:: self.substeps] for a in self._fine_kinematics(x)))
+            u, dq = self._wheel_case_rates(K, B_t, blocks)
             q_rw = q0_rw + A_t @ blocks[0]  # exact integral of the wheel-rate spline
         traj = dmc_trajectory(model, self.t, q, dq, q_rw, u)
         R_ee = link_poses(model, np.hstack([traj.q_arm, traj.q_rw])).R[:, model.ee_body]

@@ -59,7 +59,7 @@ def screen_items(prob: Problem, x: Array, keep: Array | None = None) -> Array:
     cand = np.argwhere(exact[:, prob.chains.pair_parent] < thr + CHAIN_INFLATION)
     near = np.zeros((len(t), prob.chains.n_pairs), dtype=bool)
     if len(cand):
-        D = sphere_distances(prob.chains, prob.model, q, cand, R_t, p_t, prob.r_g0)[0]
+        D = sphere_distances(prob.chains, prob.model, q, cand, R_t, p_t, prob.r_g0, False)[0]
         near[cand[:, 0], cand[:, 1]] = D < thr
     wide = near.copy()
     for k in range(1, SCREEN_SAMPLES + 1):
