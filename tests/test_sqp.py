@@ -221,10 +221,11 @@ def test_a_warm_start_carries_the_hessian_through_the_planner(model, paper_plans
 
 def test_floor_curvature_raises_only_the_flat_directions():
     """Eigenvalues below 1 become 1, the others and the eigenvectors stay (a random SPD
-    matrix with a spread spectrum, checked by an independent eigendecomposition)."""
+    matrix with a spread spectrum, checked by an independent eigendecomposition); those below
+    the largest / max_condition are raised to that."""
     rng = np.random.default_rng(3)
     Q, _ = np.linalg.qr(rng.normal(size=(6, 6)))
-    lam = np.array([1e-6, 0.03, 0.5, 1.0, 40.0, 1e9])
+    lam = np.array([1e-6, 0.03, 0.5, 1.0, 40.0, 1e4])
     B = (Q * lam) @ Q.T
     c = np.linalg.cholesky(B)
     h = sqp.pack_ldl(c / np.diag(c), np.diag(c) ** 2)
@@ -233,6 +234,15 @@ def test_floor_curvature_raises_only_the_flat_directions():
     np.testing.assert_allclose(np.sort(np.linalg.eigvalsh(F)), np.maximum(np.sort(lam), 1.0),
                                rtol=1e-6)  # fmt: skip
     np.testing.assert_allclose(F @ Q[:, 4], 40.0 * Q[:, 4], rtol=1e-6, atol=1e-6)
+    # a stiffer spectrum (as C2's: 1e-10 to 1e7): the condition number is capped
+    lam = np.array([1e-4, 1e-3, 0.5, 50.0, 3e4, 1e8])
+    B = (Q * lam) @ Q.T
+    c = np.linalg.cholesky(B)
+    h = sqp.pack_ldl(c / np.diag(c), np.diag(c) ** 2)
+    L, D = sqp.unpack_ldl(sqp.floor_curvature(h, 6, max_condition=1e5), 6)
+    F = (L * D) @ L.T
+    np.testing.assert_allclose(np.sort(np.linalg.eigvalsh(F)), [1e3, 1e3, 1e3, 1e3, 3e4, 1e8],
+                               rtol=1e-6)  # fmt: skip
 
 
 def test_a_factor_too_ill_conditioned_to_floor_starts_from_the_identity():

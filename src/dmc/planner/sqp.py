@@ -22,7 +22,14 @@ learnt, not for the flatness: its eigenvalues below the identity's (1) are raise
 (:func:`floor_curvature`), so a warm start never steps further than a cold one would along a
 direction the last run saw as flat (measured with SciPy's SLSQP, median of 8 moves of up to
 2 cm: C1 on short_arm_tilted 0.127 s with the raw factor, 0.058 s floored; C2 on long_arm
-0.113 / 0.085 s).
+0.113 / 0.085 s), and to at least 1/MAX_CONDITION of its largest. The path length does not
+change when the same path is flown with another timing, so C2's wheel-rate variables have
+directions that are nearly flat, while others are stiff: the paper's C2 plan leaves B with
+eigenvalues from 1e-10 to 1e7. Floored only at 1, a warm start after a move of up to 2 cm
+wanders down those directions (median of 15 moves: 28 iterations, 0.18 s, paths a median
+32 mm shorter than a cold solve at the same grasp point); with the condition number capped
+at 1e5, 22 iterations and 0.15 s, paths as long as the cold solve's (median -1 mm); at 1e4,
+13 iterations, but 18 mm longer. C1, C3 and C4 leave B within five decades: unchanged.
 """
 
 from __future__ import annotations
@@ -56,6 +63,7 @@ _EQ, _INEQ = 5, 0  # DAQP's row senses
 _OPTIMAL = (1, 2)  # DAQP exit flags of a solved QP
 _INFEASIBLE = -1
 STOPPED = -1  # the status of a run the callback ended (SLSQP's mode between iterations)
+MAX_CONDITION = 1e5  # a carried B's eigenvalues are raised to at least its largest / this
 
 
 def run_sqp(
@@ -242,9 +250,8 @@ def _start_matrix(hessian: Array | None, n: int) -> Array:
 def _packed(B: Array) -> Array | None:
     """SLSQP's packed LDLᵀ factor of B (None if B is not positive definite in floating
     point)."""
-    try:
-        c = np.linalg.cholesky(0.5 * (B + B.T))
-    except np.linalg.LinAlgError:
+    c = _cholesky(B)
+    if c is None:
         return None
     d = np.diag(c)
     return pack_ldl(c / d, d**2)
@@ -352,21 +359,34 @@ def pack_ldl(L: Array, D: Array) -> Array:
     return np.concatenate([np.concatenate([[D[j]], L[j + 1 :, j]]) for j in range(n)])
 
 
-def floor_curvature(h: Array, n: int, floor: float = 1.0) -> Array | None:
-    """The packed factor of B with its eigenvalues below ``floor`` raised to it (B from the
-    packed factor h, n variables); None when B's curvatures span so many decades that the
-    floored matrix is not positive definite in floating point (start from the identity)."""
+def floor_curvature(
+    h: Array, n: int, floor: float = 1.0, max_condition: float = MAX_CONDITION
+) -> Array | None:
+    """The packed factor of B with its eigenvalues raised to at least ``floor`` and to at
+    least its largest / ``max_condition`` (B from the packed factor h, n variables); None when
+    B's curvatures span so many decades that B floored at ``floor`` alone is not positive
+    definite in floating point (start from the identity)."""
     L, D = unpack_ldl(h, n)
     w, V = np.linalg.eigh((L * D) @ L.T)
-    B = (V * np.maximum(w, floor)) @ V.T
+    if _cholesky((V * np.maximum(w, floor)) @ V.T) is None:
+        return None
+    c = _cholesky((V * np.maximum(w, max(floor, float(w[-1]) / max_condition))) @ V.T)
+    if c is None:
+        return None
+    d = np.diag(c)
+    return pack_ldl(c / d, d**2)
+
+
+def _cholesky(B: Array) -> Array | None:
+    """The Cholesky factor of the symmetric part of B; None if B is not positive definite in
+    floating point."""
     try:
         c = np.linalg.cholesky(0.5 * (B + B.T))
     except np.linalg.LinAlgError:
         return None
-    d = np.diag(c)
-    if not np.all(np.isfinite(c)) or np.any(d <= 0.0):
+    if not np.all(np.isfinite(c)) or np.any(np.diag(c) <= 0.0):
         return None
-    return pack_ldl(c / d, d**2)
+    return c
 
 
 def usable_hessian(h: Array | None, n: int) -> bool:
