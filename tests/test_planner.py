@@ -335,6 +335,33 @@ def test_when_the_sqp_finds_no_plan_scipys_slsqp_is_tried_before_no_plan(model, 
     assert res.hessian is None  # SciPy does not give its Hessian
 
 
+def _pivot_reaches(m, s, piv):
+    """Arm angles (7,) that put the end effector on s.target with only the joints ``piv``
+    moving from s.q0_arm: least squares from a 3 x 3 x 3 grid of starts within the limits."""
+    import itertools
+
+    from scipy.optimize import least_squares
+
+    q0 = np.asarray(s.q0_arm)
+    r_g0 = dmc_kinematics(m, q0).r_g_rel
+    lo, hi = m.q_lower[m.arm][piv], m.q_upper[m.arm][piv]
+
+    def full(z):
+        q = q0.copy()
+        q[piv] = z
+        return q
+
+    def res(z):
+        return dmc_kinematics(m, full(z)).ee_position(r_g0) - np.asarray(s.target)
+
+    out = []
+    for frac in itertools.product((0.1, 0.5, 0.9), repeat=3):
+        sol = least_squares(res, lo + np.array(frac) * (hi - lo), bounds=(lo, hi), xtol=1e-14)
+        if np.linalg.norm(sol.fun) < 1e-6:
+            out.append(full(sol.x))
+    return out
+
+
 def test_c3_across_a_singular_configuration_is_refused(variant_models):
     """On the short tilted arm, every configuration of C3's three joints that reaches its
     grasp point has the determinant of their columns of H̃_bm (eq. 3's basic solution) of the
@@ -344,10 +371,6 @@ def test_c3_across_a_singular_configuration_is_refused(variant_models):
     configurations found by least squares from a grid of starts, and the determinant from the
     link-by-link momentum matrices. The planner refuses at once and names the cause; C4, one
     of the cases it points to, plans the same request."""
-    import itertools
-
-    from scipy.optimize import least_squares
-
     from dmc.chaser_variants import VARIANTS, variant_scenario
 
     v = next(v for v in VARIANTS if v.name == "short_arm_tilted")
@@ -361,25 +384,45 @@ def test_c3_across_a_singular_configuration_is_refused(variant_models):
     H0 = momentum_matrices(m, np.concatenate([q0, np.zeros(3)])).Ht_bm
     piv = [0, 1, 2]  # the QR pivots of H̃_bm(q0) on this arm (the message names joints 1-3)
     assert "joints [1, 2, 3]" in str(info.value)
-    r_g0 = dmc_kinematics(m, q0).r_g_rel
-    lo, hi = m.q_lower[m.arm][piv], m.q_upper[m.arm][piv]
-
-    def full(z):
-        q = q0.copy()
-        q[piv] = z
-        return q
-
-    def res(z):
-        return dmc_kinematics(m, full(z)).ee_position(r_g0) - np.asarray(s.target)
-
     signs = []
-    for frac in itertools.product((0.1, 0.5, 0.9), repeat=3):
-        sol = least_squares(res, lo + np.array(frac) * (hi - lo), bounds=(lo, hi), xtol=1e-14)
-        if np.linalg.norm(sol.fun) < 1e-6:
-            H = momentum_matrices(m, np.concatenate([full(sol.x), np.zeros(3)])).Ht_bm
-            signs.append(np.sign(np.linalg.det(H[:, piv]) * np.linalg.det(H0[:, piv])))
+    for q in _pivot_reaches(m, s, piv):
+        H = momentum_matrices(m, np.concatenate([q, np.zeros(3)])).Ht_bm
+        signs.append(np.sign(np.linalg.det(H[:, piv]) * np.linalg.det(H0[:, piv])))
     assert signs and all(sg < 0 for sg in signs), signs
     assert plan(m, s.with_(case="C4")).metrics.final_position_error_m < 1e-3
+
+
+def test_c3_whose_every_grasp_configuration_breaks_the_clearance_is_refused(variant_models):
+    """On the long arm, C3 moves joints 1, 2 and 4; every configuration of theirs that reaches
+    its grasp point brings the gripper within 3.5 cm of the target's body at t_f, and a motion
+    of those joints must end in one of them (isolated solutions), so no plan keeps the 5 cm.
+    The planner refuses before solving (it used to search for 7 s and answer "iteration limit
+    reached"), naming the bodies; checked independently: the reaching configurations found by
+    least squares from a grid of 27 starts, and the exact shapes' distances there. C4, one of
+    the cases it points to, plans the same request."""
+    from dmc.chaser_variants import VARIANTS, variant_scenario
+    from dmc.collision import collision_model, signed_distances
+    from dmc.target import target_pose
+
+    v = next(v for v in VARIANTS if v.name == "long_arm")
+    m = variant_models[v.name]
+    s = variant_scenario(m, v.q0_deg).with_(case="C3")
+    with pytest.raises(InfeasiblePlanError) as info:
+        plan(m, s)
+    e = info.value
+    assert e.constraint == "collision" and e.report is None  # refused before solving
+    assert "joints [1, 2, 4]" in str(e) and "end_effector and target" in str(e)
+    assert "use C1, C2 or C4" in str(e)
+
+    cm = collision_model(m, s.target_body)
+    R_t, p_t = target_pose(np.asarray(s.target))
+    r_g0 = dmc_kinematics(m, np.asarray(s.q0_arm)).r_g_rel
+    least = [
+        float(signed_distances(cm, m, q, R_t, p_t, r_g0).min())
+        for q in _pivot_reaches(m, s, [0, 1, 3])
+    ]
+    assert least and max(least) < s.clearance - 0.01, least
+    assert plan(m, s.with_(case="C4")).metrics.min_clearance_m >= s.clearance - 5e-4
 
 
 @pytest.mark.parametrize(

@@ -188,6 +188,43 @@ def smooth_step(tau: NDArray) -> tuple[NDArray, NDArray]:
     return 3 * tau**2 - 2 * tau**3, 6 * tau * (1 - tau)
 
 
+def isolated_reaches(
+    model: ChaserModel,
+    q0_arm: NDArray,
+    target: NDArray,
+    joints: tuple[int, ...],
+    starts: int = 8,
+    admissible: Callable[[NDArray], bool] | None = None,
+) -> list[NDArray]:
+    """The configurations (7,) [rad] of at most three moving ``joints`` that put the end
+    effector on ``target`` (3,) [m] within the joint limits (their solutions are isolated:
+    elbow up or down), found by least squares from the plain inverse kinematics and from
+    ``starts`` fixed spread-out starts, each once; ``admissible(q)``: a further test."""
+    q0_arm = np.asarray(q0_arm, dtype=float)
+    target = np.asarray(target, dtype=float)
+    idx, lo, hi, full, pos_res = _subspace(model, q0_arm, target, joints)
+    assert len(idx) <= 3, "isolated only for three joints or fewer"
+
+    def jac(z: NDArray) -> NDArray:
+        return dmc_kinematics(model, full(z)).J_star[:, idx]
+
+    first = reach_configuration(model, q0_arm, target, joints).q_arm[idx]
+    rng = np.random.default_rng(0)  # fixed: the same request gives the same answer
+    found: list[NDArray] = []
+    for z0 in [first, *(rng.uniform(lo, hi) for _ in range(starts))]:
+        sol = least_squares(
+            pos_res, np.clip(z0, lo, hi), jac=jac, bounds=(lo, hi), xtol=1e-12, ftol=1e-12
+        )
+        q = full(sol.x)
+        if np.linalg.norm(pos_res(sol.x)) >= REACH_TOL:
+            continue
+        if admissible is not None and not admissible(q):
+            continue
+        if all(np.abs(q - other).max() > 1e-6 for other in found):
+            found.append(q)
+    return found
+
+
 def clear_reach_configuration(
     model: ChaserModel,
     q0_arm: NDArray,
@@ -235,25 +272,22 @@ def clear_reach_configuration(
         ok = bool(np.linalg.norm(pos_res(z)) < REACH_TOL)
         return ok and (axis is None or axis_error(model, full(z), axis) < AXIS_TOL)
 
+    if len(idx) <= 3:  # isolated solutions: find them, keep the nearest clear one
+        best: tuple[float, NDArray] | None = None
+        for q in isolated_reaches(model, q0_arm, target, joints, starts, admissible):
+            if axis is not None and axis_error(model, q, axis) >= AXIS_TOL:
+                continue
+            if distances(q)[0].min() >= margins[-1]:
+                d = float(np.sum((q[idx] - z_ref) ** 2))
+                if best is None or d < best[0]:
+                    best = (d, q)
+        if best is None:
+            return None
+        r = pos_res(best[1][idx])
+        return Reach(best[1], float(np.linalg.norm(r)), r + target)
     first = reach_configuration(model, q0_arm, target, joints, axis).q_arm[idx]
     rng = np.random.default_rng(0)  # fixed: the same request gives the same guess
     candidates = [first, *(rng.uniform(lo, hi) for _ in range(starts))]
-    if len(idx) <= 3:  # isolated solutions: find them, keep the nearest clear one
-        best: tuple[float, NDArray] | None = None
-        for z0 in candidates:
-            sol = least_squares(
-                res, np.clip(z0, lo, hi), jac=jac, bounds=(lo, hi), xtol=1e-12, ftol=1e-12
-            )
-            z = sol.x
-            ok = admissible is None or admissible(full(z))
-            if ok and reached(z) and distances(full(z))[0].min() >= margins[-1]:
-                d = float(np.sum((z - z_ref) ** 2))
-                if best is None or d < best[0]:
-                    best = (d, z)
-        if best is None:
-            return None
-        r = pos_res(best[1])
-        return Reach(full(best[1]), float(np.linalg.norm(r)), r + target)
     tries = [(mg, first) for mg in margins] + [(margins[-1], z0) for z0 in candidates[1:]]
     for margin, z0 in tries:
         cons = [

@@ -63,6 +63,7 @@ from dmc.planner.scenario import Scenario, check_scenario
 from dmc.planner.screening import screen_items, screen_limits
 from dmc.planner.starts import (
     SIDE_MARGIN,
+    check_clear_grasp,
     check_reach_side,
     clear_reach,
     corridor_path,
@@ -896,6 +897,7 @@ def build_problem(
             clear_reach(prob)
     if prob.pivots is not None and not warm and reach_hint is None:
         check_reach_side(prob)  # C3: a configuration it can get to without a singularity
+        check_clear_grasp(prob)  # C3: ... that keeps the clearance at t_f
     if warm:
         prob.x0 = np.asarray(warm_start, dtype=float).copy()
     else:

@@ -16,7 +16,12 @@ from dmc.collision import sphere_distances
 from dmc.dmc_maps import wheel_rates_from_arm
 from dmc.errors import InfeasiblePlanError
 from dmc.momentum import dmc_kinematics
-from dmc.planner.guess import clear_reach_configuration, smooth_step, track_path
+from dmc.planner.guess import (
+    clear_reach_configuration,
+    isolated_reaches,
+    smooth_step,
+    track_path,
+)
 
 if TYPE_CHECKING:
     from dmc.planner.problem import Problem
@@ -109,6 +114,48 @@ def check_reach_side(prob: Problem) -> None:
         f"singular configuration of eq. (3)'s basic solution from the start (the determinant "
         f"of their columns of H̃_bm changes sign on the way, where the joints would turn "
         f"without bound): use C1, C2 or C4, or move the grasp point",
+    )
+
+
+def check_clear_grasp(prob: Problem) -> None:
+    """C3: refuse before solving when none of the configurations of its three joints that reach
+    the grasp point (isolated: elbow up or down; the motion must end at one of them) keeps the
+    clearance there at t_f, measured on the exact shapes, as the plan's check measures it; else,
+    if the guess's configuration does not keep it, head for the clearest one that does."""
+    from dmc.planner.solve import CLEARANCE_TOL
+
+    s, joints = prob.scenario, prob.pivots
+    if joints is None or not s.avoid_collisions:
+        return
+    need = s.clearance - CLEARANCE_TOL
+    if prob.distances(prob.q_reach, s.t_f).min() >= need:
+        return
+    found = isolated_reaches(
+        prob.model, np.asarray(s.q0_arm, dtype=float), np.asarray(s.target), joints,
+        admissible=same_side(prob),
+    )  # fmt: skip
+    if not found:
+        return  # the reach and the singularity are checked elsewhere
+    least = [float(prob.distances(q, s.t_f).min()) for q in found]
+    k = int(np.argmax(least))
+    if least[k] >= need:
+        prob.q_reach = found[k]
+        return
+    D = prob.distances(found[k], s.t_f)
+    a, b = prob.collision.pair_bodies[int(np.argmin(D))]
+    moving = [j + 1 for j in joints]
+    how = (
+        f"pass through each other by {-least[k]:.3f} m"
+        if least[k] < 0
+        else f"come within {least[k]:.3f} m of each other"
+    )
+    raise InfeasiblePlanError(
+        "collision",
+        s.clearance - least[k],
+        f"C3 moves only joints {moving}, and in every configuration of theirs found to reach "
+        f"the grasp point ({len(found)} from 9 starts: they are isolated, elbow up or down) "
+        f"bodies break the clearance at t = {s.t_f:g} s: at best {a} and {b} {how} (clearance "
+        f"{s.clearance:g} m); use C1, C2 or C4, lower the clearance or move the grasp point",
     )
 
 
