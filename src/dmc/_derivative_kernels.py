@@ -48,22 +48,16 @@ def arm_state_jac(
     dpe,
     drg,
     with_js,
+    ws,
 ):
     """:func:`dmc._kernels.arm_state` of a real q (7,) plus its derivatives in the angles:
     dHt (3,7,7), dJs (3,7,7), dpe (3,7) [m/rad] (r_h rel.), drg (3,7) [m/rad] (r_g rel.);
-    dJs is left as it is unless ``with_js`` (eq. (3)'s rollout needs dHt only)."""
-    R = np.zeros((7, 3, 3))
-    p = np.zeros((7, 3))
-    k_ax = np.zeros((7, 3))
-    c = np.zeros((7, 3))
-    Mj = np.zeros(7)
-    Fj = np.zeros((7, 3))
-    Jj = np.zeros((7, 3, 3))
+    dJs is left as it is unless ``with_js`` (eq. (3)'s rollout needs dHt only). ``ws``: the
+    scratch space of :func:`jac_workspace` (every entry is written before it is read)."""
+    R, p, k_ax, c, Mj, Fj, Jj, g, IG, vecs = ws
     arm_parts(q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, R, p, k_ax, c, Mj, Fj, Jj, p_ee)
     arm_assemble(p, k_ax, Mj, Fj, Jj, p_ee, first_rest, w, Ht_bm, J_star, r_g)
     # subtree centres of mass g_s and inertias about them I_Gs
-    g = np.zeros((7, 3))
-    IG = np.zeros((7, 3, 3))
     for s in range(7):
         for i in range(3):
             g[s, i] = Fj[s, i] / Mj[s]
@@ -72,21 +66,9 @@ def arm_state_jac(
             for l in range(3):
                 IG[s, i, l] = Jj[s, i, l] + Mj[s] * g[s, i] * g[s, l]
             IG[s, i, i] -= Mj[s] * gg
-    v = np.zeros(3)
-    dg = np.zeros(3)
-    dc = np.zeros(3)
-    dk = np.zeros(3)
-    dp = np.zeros(3)
-    kxk = np.zeros(3)
-    a = np.zeros(3)
-    b = np.zeros(3)
-    lever = np.zeros(3)
-    dlever = np.zeros(3)
-    rel = np.zeros(3)
-    e = np.zeros(3)
-    de = np.zeros(3)
-    dpe_j = np.zeros(3)
-    drg_j = np.zeros(3)
+    v, dg, dc, dk, dp = vecs[0], vecs[1], vecs[2], vecs[3], vecs[4]
+    kxk, a, b, lever, dlever = vecs[5], vecs[6], vecs[7], vecs[8], vecs[9]
+    rel, e, de, dpe_j, drg_j = vecs[10], vecs[11], vecs[12], vecs[13], vecs[14]
     for j in range(7):
         kj = k_ax[j]
         pj = p[j]
@@ -171,6 +153,18 @@ def arm_state_jac(
             _cross(kk, de, b)
             for i in range(3):
                 dJs[i, k, j] = a[i] + b[i]
+
+
+@njit(cache=True, nogil=True)
+def jac_workspace():
+    """Scratch space of :func:`arm_state_jac` (allocated once per batch or rollout): link
+    frames, axes, centres of mass, subtree masses, moments, inertias, subtree centres and
+    inertias about them, and fifteen 3-vectors."""
+    return (
+        np.zeros((7, 3, 3)), np.zeros((7, 3)), np.zeros((7, 3)), np.zeros((7, 3)),
+        np.zeros(7), np.zeros((7, 3)), np.zeros((7, 3, 3)), np.zeros((7, 3)),
+        np.zeros((7, 3, 3)), np.zeros((15, 3)),
+    )  # fmt: skip
 
 
 @njit(cache=True, nogil=True)
@@ -300,13 +294,13 @@ def rates_jac(Ht, dHt, Ht_br, u, z, mode, piv, out, Fq, Au, Nz):
 @njit(cache=True, nogil=True)
 def _node_jac(
     q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
-    Ht, Js, dHt, dJs, rel, drel, pe, rg, dpe, drg,
+    Ht, Js, dHt, dJs, rel, drel, pe, rg, dpe, drg, ws,
 ):  # fmt: skip
     """:func:`arm_state_jac` with J*'s derivative at q, and r_h - r_g rel. (3,) with its
-    derivative (3, 7) (pe, rg, dpe, drg: scratch)."""
+    derivative (3, 7) (pe, rg, dpe, drg, ws: scratch)."""
     arm_state_jac(
         q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
-        Ht, Js, pe, rg, dHt, dJs, dpe, drg, True,
+        Ht, Js, pe, rg, dHt, dJs, dpe, drg, True, ws,
     )  # fmt: skip
     for i in range(3):
         rel[i] = pe[i] - rg[i]
@@ -330,10 +324,11 @@ def kinematics_jac_batch(Q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_
     rg = np.zeros(3)
     dpe = np.zeros((3, 7))
     drg = np.zeros((3, 7))
+    ws = jac_workspace()
     for n in range(N):
         _node_jac(
             Q[n], Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
-            Ht[n], Js[n], dHt[n], dJs[n], rel[n], drel[n], pe, rg, dpe, drg,
+            Ht[n], Js[n], dHt[n], dJs[n], rel[n], drel[n], pe, rg, dpe, drg, ws,
         )  # fmt: skip
     return Ht, Js, dHt, dJs, rel, drel
 
@@ -422,6 +417,7 @@ def rollout_wheels_sens(
     A = np.zeros((7, 3))
     Nm = np.zeros((7, 7))
     empty = np.zeros(0)
+    ws = jac_workspace()
     for j in range(7):
         Q[0, j] = q0[j]
     for n in range(N):
@@ -440,13 +436,13 @@ def rollout_wheels_sens(
             if s == 0:  # at the node: everything kept
                 _node_jac(
                     ys, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
-                    Htn[n], Jsn[n], dHtn[n], dJsn[n], rel[n], drel[n], pe, rg, dpe, drg,
+                    Htn[n], Jsn[n], dHtn[n], dJsn[n], rel[n], drel[n], pe, rg, dpe, drg, ws,
                 )  # fmt: skip
                 rates_jac(Htn[n], dHtn[n], Ht_br, U[idx], zz, mode, piv, kk[s], Fq, A, Nm)
             else:
                 arm_state_jac(
                     ys, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
-                    Ht, Js, pe, rg, dHt, dJs, dpe, drg, False,
+                    Ht, Js, pe, rg, dHt, dJs, dpe, drg, False, ws,
                 )  # fmt: skip
                 rates_jac(Ht, dHt, Ht_br, U[idx], zz, mode, piv, kk[s], Fq, A, Nm)
             for r in range(7):
@@ -475,7 +471,7 @@ def rollout_wheels_sens(
                 S[n + 1, j, c] = Sy[j, c]
     _node_jac(
         y, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
-        Htn[N], Jsn[N], dHtn[N], dJsn[N], rel[N], drel[N], pe, rg, dpe, drg,
+        Htn[N], Jsn[N], dHtn[N], dJsn[N], rel[N], drel[N], pe, rg, dpe, drg, ws,
     )  # fmt: skip
     return Q, S, Htn, Jsn, dHtn, dJsn, rel, drel
 

@@ -164,14 +164,29 @@ def arm_state(
     q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w, Ht_bm, J_star, p_ee, r_g
 ):
     """One configuration q (7,) -> H̃_bm (3,7), J* (3,7), r_h rel. (3,), r_g rel. (3,)."""
-    dt = q.dtype
-    R = np.zeros((7, 3, 3), dt)
-    p = np.zeros((7, 3), dt)
-    k_ax = np.zeros((7, 3), dt)
-    c = np.zeros((7, 3), dt)
-    Mj = np.zeros(7)
-    Fj = np.zeros((7, 3), dt)
-    Jj = np.zeros((7, 3, 3), dt)
+    arm_state_ws(
+        q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w, Ht_bm, J_star, p_ee, r_g,
+        arm_workspace(q[0]),
+    )  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def arm_workspace(x):
+    """Scratch space of :func:`arm_state_ws`, of x's dtype: link frames R (7,3,3), p (7,3),
+    axes, centres of mass (7,3), subtree masses (7,), first moments (7,3), inertias (7,3,3)."""
+    dt = np.asarray(x).dtype
+    return (
+        np.zeros((7, 3, 3), dt), np.zeros((7, 3), dt), np.zeros((7, 3), dt),
+        np.zeros((7, 3), dt), np.zeros(7), np.zeros((7, 3), dt), np.zeros((7, 3, 3), dt),
+    )  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def arm_state_ws(
+    q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w, Ht_bm, J_star, p_ee, r_g, ws
+):
+    """:func:`arm_state` in the scratch space ``ws`` of :func:`arm_workspace`."""
+    R, p, k_ax, c, Mj, Fj, Jj = ws
     arm_parts(q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, R, p, k_ax, c, Mj, Fj, Jj, p_ee)
     arm_assemble(p, k_ax, Mj, Fj, Jj, p_ee, first_rest, w, Ht_bm, J_star, r_g)
 
@@ -185,23 +200,14 @@ def arm_state_batch(Q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest,
     Js = np.zeros((B, 3, 7), dt)
     pe = np.zeros((B, 3), dt)
     rg = np.zeros((B, 3), dt)
+    if B == 0:
+        return Ht, Js, pe, rg
+    ws = arm_workspace(Q[0, 0])
     for b in range(B):
-        arm_state(
-            Q[b],
-            Rpj,
-            ppj,
-            axis,
-            mass,
-            com,
-            inertia,
-            p_ee_off,
-            first_rest,
-            w,
-            Ht[b],
-            Js[b],
-            pe[b],
-            rg[b],
-        )
+        arm_state_ws(
+            Q[b], Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
+            Ht[b], Js[b], pe[b], rg[b], ws,
+        )  # fmt: skip
     return Ht, Js, pe, rg
 
 
@@ -307,6 +313,7 @@ def rollout_wheels(
         ys = np.zeros(7, dt)
         kk = np.zeros((4, 7), dt)
         empty = np.zeros(0, dt)
+        ws = arm_workspace(U[b, 0, 0])
         for j in range(7):
             y[j] = q0[j]
             Q[b, 0, j] = q0[j]
@@ -320,21 +327,22 @@ def rollout_wheels(
                         ys[j] = y[j] + fac * kk[s - 1, j]
                 zz = Z[b, 4 * n + s] if Z.shape[1] > 0 else empty
                 if s == 0:  # at the node: kept
-                    arm_state(
+                    arm_state_ws(
                         ys, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
-                        Htn[b, n], Jsn[b, n], pen[b, n], rgn[b, n],
+                        Htn[b, n], Jsn[b, n], pen[b, n], rgn[b, n], ws,
                     )  # fmt: skip
                     arm_rates(Htn[b, n], Ht_br, U[b, 4 * n], zz, mode, piv, kk[s])
                     continue
-                arm_state(
-                    ys, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w, Ht, Js, pe, rg
-                )
+                arm_state_ws(
+                    ys, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
+                    Ht, Js, pe, rg, ws,
+                )  # fmt: skip
                 arm_rates(Ht, Ht_br, U[b, 4 * n + s], zz, mode, piv, kk[s])
             for j in range(7):
                 y[j] += h[n] / 6.0 * (kk[0, j] + 2.0 * kk[1, j] + 2.0 * kk[2, j] + kk[3, j])
                 Q[b, n + 1, j] = y[j]
-        arm_state(
+        arm_state_ws(
             y, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
-            Htn[b, N], Jsn[b, N], pen[b, N], rgn[b, N],
+            Htn[b, N], Jsn[b, N], pen[b, N], rgn[b, N], ws,
         )  # fmt: skip
     return Q, Htn, Jsn, pen, rgn
