@@ -327,10 +327,14 @@ class Problem:
                 d_eq=ev.d_eq[:, free],
                 d_ineq=ev.d_ineq[:, free],
             )
-        if len(self._memo) >= MEMO_SIZE:  # forget the oldest
-            del self._memo[next(iter(self._memo))]
-        self._memo[key] = ev
+        self._remember(key, ev)
         return ev
+
+    def _remember(self, key: tuple, value) -> None:
+        """Keep ``value`` under ``key``, forgetting the oldest entries beyond MEMO_SIZE."""
+        while len(self._memo) >= MEMO_SIZE:
+            del self._memo[next(iter(self._memo))]
+        self._memo[key] = value
 
     def reset(self) -> None:
         """Forget cached evaluations (after the constraint set or margin changed)."""
@@ -354,20 +358,20 @@ class Problem:
             n = (len(self.t) - 1) * self.substeps + 1
             t = np.linspace(0.0, self.scenario.t_f, n)
             if self.case == "C1":
-                self._memo[key] = (t, self.q_opt(x, t))
+                self._remember(key, (t, self.q_opt(x, t)))
             else:  # the rollout's own kinematics at its nodes are kept with it
                 q, K = self._rollout([C[None] for C in self._blocks(x)], t)
-                self._memo[key] = (t, q[0])
-                self._memo[("fine K", key[1])] = DmcKinematics(*(a[0] for a in K))
+                self._remember(("fine K", key[1]), DmcKinematics(*(a[0] for a in K)))
+                self._remember(key, (t, q[0]))
         return self._memo[key]
 
     def _fine_kinematics(self, x: Array):
         """``dmc_kinematics`` along :meth:`fine_motion` (kept with it)."""
         key = ("fine K", np.asarray(x, dtype=float).tobytes())
         if key not in self._memo:
-            q = self.fine_motion(x)[1]
-            if key not in self._memo:  # (C1, or forgotten)
-                self._memo[key] = dmc_kinematics(self.model, q)
+            q = self.fine_motion(x)[1]  # C2-C4: keeps its rollout's kinematics
+            if key not in self._memo:  # C1, or forgotten since
+                self._remember(key, dmc_kinematics(self.model, q))
         return self._memo[key]
 
     def fine_arm_rates(self, x: Array) -> Array:

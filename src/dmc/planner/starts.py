@@ -136,13 +136,13 @@ def check_clear_grasp(prob: Problem) -> None:
     )  # fmt: skip
     if not found:
         return  # the reach and the singularity are checked elsewhere
-    least = [float(prob.distances(q, s.t_f).min()) for q in found]
+    D = [prob.distances(q, s.t_f) for q in found]
+    least = [float(d.min()) for d in D]
     k = int(np.argmax(least))
     if least[k] >= need:
         prob.q_reach = found[k]
         return
-    D = prob.distances(found[k], s.t_f)
-    a, b = prob.collision.pair_bodies[int(np.argmin(D))]
+    a, b = prob.collision.pair_bodies[int(np.argmin(D[k]))]
     moving = [j + 1 for j in joints]
     how = (
         f"pass through each other by {-least[k]:.3f} m"
