@@ -293,3 +293,23 @@ def test_a_qp_that_fails_on_an_ill_conditioned_hessian_is_solved_again_from_the_
     res = sqp.run_sqp(f, g, eq, ineq, x0, bounds, 200, 1e-12)
     assert failed and res.success
     np.testing.assert_allclose(res.x, _scipy(f, g, eq, ineq, x0, bounds).x, atol=1e-6)
+
+
+def test_a_qp_subproblem_that_needs_more_than_the_iteration_limit_counts_as_unsolved(
+    monkeypatch,
+):
+    """DAQP cycles on a B near singular (thousands of iterations, 0.3-0.5 s each, on C2):
+    a subproblem is given QP_ITER_LIMIT iterations and otherwise reported unsolved (3), the
+    status on which run_sqp starts again from the identity. Here three bounds must bind, so
+    DAQP needs at least three iterations: solved with the real limit, not with a limit of 1."""
+    n = 3
+    B, g = np.eye(n), -np.ones(n)  # unconstrained step (1, 1, 1)
+    A = np.eye(n)
+    c = np.full(n, 0.5)  # rows c + A d >= 0, inactive
+    lo, hi = np.full(n, -1.0), np.full(n, 0.25)  # the bounds on d that bind
+    step = sqp._search_direction(B, g, A, c, 0, lo, hi)
+    assert not isinstance(step, int)
+    np.testing.assert_allclose(step[0], np.full(n, 0.25), atol=1e-12)
+    assert step[2] == 1.0  # consistent: not relaxed
+    monkeypatch.setattr(sqp, "QP_ITER_LIMIT", 1)
+    assert sqp._search_direction(B, g, A, c, 0, lo, hi) == 3

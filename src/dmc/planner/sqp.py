@@ -62,6 +62,13 @@ MAX_INCONSISTENT = 5  # times ξ's curvature is raised tenfold while the QP stay
 _EQ, _INEQ = 5, 0  # DAQP's row senses
 _OPTIMAL = (1, 2)  # DAQP exit flags of a solved QP
 _INFEASIBLE = -1
+#: DAQP iterations per QP subproblem. A QP over tens of variables binds at most a few dozen
+#: rows: the paper's C2 median 32 iterations, at most ~50. With B's condition number near
+#: 1e17 (C2's flat directions next to stiff ones) DAQP cycles: on short_arm_tilted's C2 four
+#: subproblems took 5,000-10,000 iterations and 0.3-0.5 s each, 1.6 s of a 3.4 s solve. A
+#: subproblem that needs more is treated as unsolved (B is reset to the identity, as SLSQP
+#: does for a failed subproblem): that C2 took 2.0 s, 246 iterations, to a path 3 % shorter.
+QP_ITER_LIMIT = 200
 STOPPED = -1  # the status of a run the callback ended (SLSQP's mode between iterations)
 MAX_CONDITION = 1e5  # a carried B's eigenvalues are raised to at least its largest / this
 
@@ -285,7 +292,9 @@ def _search_direction(
     upper = np.concatenate([d_hi, -c])
     upper[n + meq :] = INF
     lower = np.concatenate([d_lo, -c])
-    d, _, flag, info = daqp.solve(B, np.ascontiguousarray(g), A, upper, lower, sense)
+    d, _, flag, info = daqp.solve(
+        B, np.ascontiguousarray(g), A, upper, lower, sense, iter_limit=QP_ITER_LIMIT
+    )
     if flag in _OPTIMAL:
         return np.asarray(d), -np.asarray(info["lam"])[n:], 1.0
     if flag != _INFEASIBLE:
@@ -302,7 +311,9 @@ def _search_direction(
     curv = XI_CURVATURE
     for _ in range(MAX_INCONSISTENT + 1):
         Ba[n, n] = curv
-        da, _, flag, info = daqp.solve(Ba, ga, Aa, upper_a, lower_a, sense_a)
+        da, _, flag, info = daqp.solve(
+            Ba, ga, Aa, upper_a, lower_a, sense_a, iter_limit=QP_ITER_LIMIT
+        )
         if flag in _OPTIMAL:
             da = np.asarray(da)
             return da[:n], -np.asarray(info["lam"])[n + 1 :], 1.0 - float(da[n])
