@@ -53,7 +53,7 @@ def test_latest_request_wins(worker):
 
 def test_cancel_stops_a_solve(worker):
     w, inbox = worker
-    w.submit("solve", PAPER_SCENARIO.with_(case="C4", n_knots=12).to_dict())
+    w.submit("solve", PAPER_SCENARIO.with_(case="C2", n_knots=12).to_dict())
     inbox.wait({"progress"})
     w.cancel()
     msg = inbox.wait({"cancelled", "done"})

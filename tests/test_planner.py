@@ -236,7 +236,7 @@ def test_a_run_that_leaves_the_constraints_returns_its_best_feasible_iterate(
 
     good = paper_plans["C1"]
 
-    def stand_in(fun, grad, eq, ineq, x0, bounds, maxiter, ftol, callback=None, hessian=None):
+    def stand_in(fun, grad, eq, ineq, x0, bounds, maxiter, ftol, callback=None, **_):
         callback(good.x.copy())  # an iterate that keeps every constraint
         bad = good.x * 0.5  # stops halfway: the end effector far from the grasp point
         callback(bad)
@@ -323,7 +323,7 @@ def test_when_the_sqp_finds_no_plan_scipys_slsqp_is_tried_before_no_plan(model, 
 
     solve_mod = importlib.import_module("dmc.planner.solve")
 
-    def stuck(fun, grad, eq, ineq, x0, bounds, maxiter, ftol, callback=None, hessian=None):
+    def stuck(fun, grad, eq, ineq, x0, bounds, maxiter, ftol, callback=None, **_):
         return SqpResult(x0, fun(x0), maxiter, 1, 1, 9, "Iteration limit reached", False, None)
 
     monkeypatch.setattr(solve_mod, "run_sqp", stuck)
@@ -486,3 +486,31 @@ def test_c3_keeps_clear_of_a_singular_configuration_on_its_way(variant_models):
     det = np.linalg.det(momentum_matrices(m, Q).Ht_bm[:, :, piv])
     assert np.all(det / det[0] > 0)
     assert np.abs(ref.dq_arm).max() <= m.dq_max[m.arm].max() * (1 + 1e-5)
+
+
+def test_the_optimizer_counts_each_final_state_row_converged_at_a_tenth_of_its_tolerance(model):
+    """``Problem.row_units`` times ftol, in SI units, is a tenth of the acceptance tolerance
+    of each final-state row: eq. (5)'s position, eq. (6)'s velocity and, when the orientation
+    is matched, the gripper's turn rate (its axis rows are unitless); the other rows keep 1."""
+    from dmc.capture import ANG_RATE_TOL
+    from dmc.planner.problem import ANG_SCALE, VEL_SCALE
+    from dmc.planner.solve import FTOL, POS_TOL, VEL_TOL
+
+    for s in (
+        PAPER_SCENARIO.with_(case="C2"),
+        PAPER_SCENARIO.with_(case="C1", match_orientation=True),
+    ):
+        prob = build_problem(model, s)
+        ev = prob.evaluate(prob.x0)
+        units = prob.row_units(len(ev.eq), len(ev.ineq))
+        n_eq = len(ev.eq)
+        assert units.shape == (n_eq + len(ev.ineq),)
+        np.testing.assert_allclose(units[:3] * FTOL, POS_TOL / 10)
+        np.testing.assert_allclose(units[3:6] * FTOL / VEL_SCALE, VEL_TOL / 10)
+        if s.match_orientation:
+            assert n_eq == 11
+            np.testing.assert_array_equal(units[6:8], 1.0)
+            np.testing.assert_allclose(units[8:11] * FTOL / ANG_SCALE, ANG_RATE_TOL / 10)
+        else:
+            assert n_eq == 6
+        np.testing.assert_array_equal(units[n_eq:], 1.0)

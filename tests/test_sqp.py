@@ -313,3 +313,43 @@ def test_a_qp_subproblem_that_needs_more_than_the_iteration_limit_counts_as_unso
     assert step[2] == 1.0  # consistent: not relaxed
     monkeypatch.setattr(sqp, "QP_ITER_LIMIT", 1)
     assert sqp._search_direction(B, g, A, c, 0, lo, hi) == 3
+
+
+def test_row_units_change_only_when_a_run_counts_itself_converged():
+    """``row_units`` measures each row's violation in its own unit in the convergence tests
+    only. On a nearly flat objective (as the path length is under retiming) with a nonlinear
+    equality: with its unit 1 the run is the default one, iterate for iterate; with a unit of
+    100 the run takes the same iterates and stops earlier, as soon as the row is within
+    100 ftol."""
+    ftol = 1e-4
+
+    def f(x):
+        return float(1e-6 * x[0])
+
+    def g(x):
+        return np.array([1e-6, 0.0])
+
+    eq = (
+        lambda x: np.array([np.exp(x[0]) + x[1] ** 3 - 3.0]),
+        lambda x: np.array([[np.exp(x[0]), 3.0 * x[1] ** 2]]),
+    )
+    ineq = (lambda x: np.zeros(0), lambda x: np.zeros((0, 2)))
+
+    def run(units):
+        seen = []
+        res = sqp.run_sqp(
+            f, g, eq, ineq, np.array([3.0, 3.0]), [(None, None)] * 2, 200, ftol,
+            callback=seen.append, row_units=units,
+        )  # fmt: skip
+        return res, seen
+
+    plain, plain_seen = run(None)
+    ones, ones_seen = run(np.ones(1))
+    np.testing.assert_array_equal(ones.x, plain.x)
+    assert len(ones_seen) == len(plain_seen)
+    assert plain.success and abs(eq[0](plain.x)[0]) < ftol
+    loose, loose_seen = run(np.array([100.0]))
+    assert loose.success and len(loose_seen) < len(plain_seen)
+    for a, b in zip(loose_seen, plain_seen[: len(loose_seen)], strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert ftol <= abs(eq[0](loose.x)[0]) < 100 * ftol

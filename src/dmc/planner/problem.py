@@ -79,6 +79,13 @@ H_CS = 1e-30  # complex-step size
 EPS_SPEED = 1e-5  # [m/s] smoothing of |v| in the path length
 VEL_SCALE = 100.0  # eq. (6) residual is written in cm/s so SLSQP weighs it like mm
 ANG_SCALE = 100.0  # ω_h(t_f) = ω_t residual, [10 mrad/s], as the velocity's
+#: the optimizer counts a final-rate row (eq. (6) in cm/s, ω_h(t_f) in 10 mrad/s) converged at
+#: this many of its units times ftol: 1e-3 cm/s, 1e-5 m/s, a tenth of eq. (6)'s tolerance, as
+#: ftol (1e-4 m) is of eq. (5)'s. At 1 unit (1e-6 m/s) C2's warm re-solves hovered for
+#: dozens of iterations with the final velocity 1e-5 m/s off while the path shortened by
+#: less than ftol per iteration (corner_mount, a 2 cm move: 73 iterations, of which 50
+#: shortened the path by 3 mm in all)
+RATE_ROW_UNIT = 10.0
 JOINT_MARGIN = 1e-4  # [rad] planned angles keep this far inside the limits
 #: torque and speed limits are planned at this fraction of their value, so that SLSQP's
 #: constraint tolerance (of the order of its ftol) cannot put a plan over the real limit
@@ -480,6 +487,16 @@ class Problem:
         wheels, which start at rest, to |φ̇_r| <= τ_max t_f / I_spin at every sample."""
         m, s = self.model, self.scenario
         return bool(np.any(s.tau_max * s.t_f / m.wheel_spin_inertia > m.dq_max[m.wheels]))
+
+    def row_units(self, n_eq: int, n_ineq: int) -> Array:
+        """(n_eq + n_ineq,) the unit each row's violation is measured in when the optimizer
+        tests convergence (``run_sqp``'s ``row_units``): RATE_ROW_UNIT for the final-rate rows
+        (eq. (6), and ω_h(t_f) when matching the orientation), 1 for the others."""
+        units = np.ones(n_eq + n_ineq)
+        units[3:6] = RATE_ROW_UNIT
+        if self.scenario.match_orientation:
+            units[n_eq - 3 : n_eq] = RATE_ROW_UNIT
+        return units
 
     def bounds(self) -> list[tuple[float | None, float | None]]:
         """Bounds on the optimizer's x: the speed limits of the rates that are spline profiles

@@ -393,7 +393,12 @@ def _solve_on_grid(
     for _ in range(MAX_ROUNDS):
         stopped[0] = False
         best[:] = [None, np.inf]
-        res = run(fun, grad, eq, ineq, x, problem.bounds(), maxiter, FTOL, callback=cb, hessian=h)
+        ev0 = problem.evaluate(x)
+        units = problem.row_units(len(ev0.eq), len(ev0.ineq))
+        res = run(
+            fun, grad, eq, ineq, x, problem.bounds(), maxiter, FTOL, callback=cb, hessian=h,
+            row_units=units,
+        )  # fmt: skip
         x, h = res.x, res.hessian  # a re-run goes on with the curvature learnt so far
         nit, nfev, njev = nit + res.nit, nfev + res.nfev, njev + res.njev
         dense = dense_clearance(problem, x)

@@ -84,13 +84,17 @@ def run_sqp(
     ftol: float,
     callback: Callable[[Array], None] | None = None,
     hessian: Array | None = None,
+    row_units: Array | None = None,
 ) -> SqpResult:
     """Minimise ``fun`` subject to eq(x) = 0 and ineq(x) >= 0 (each a pair of value and
     Jacobian functions) within ``bounds``, from ``x0`` and, if given and usable, the packed
     LDLᵀ Hessian factor ``hessian`` (its curvature floored at the identity's; else from the
     identity). ``callback(x)`` runs after each iteration with the accepted iterate; raising
     StopIteration there ends the run at that iterate (status ``STOPPED``).
-    ``SqpResult.hessian`` is the packed factor at the end, for the next run."""
+    ``SqpResult.hessian`` is the packed factor at the end, for the next run. ``row_units``
+    (m,), the equality rows then the inequality rows: each row's violation is measured in
+    this unit in the convergence tests (default 1: every row converged to ``ftol``); the QP
+    and the merit function see the rows as they are."""
     x: Array = np.array(x0, dtype=float)
     n = len(x)
     lo = np.array([-INF if a is None or not np.isfinite(a) else a for a, _ in bounds], float)
@@ -110,6 +114,7 @@ def run_sqp(
     f, c = values(x)
     g, A = jacobians(x)
     m = len(c)
+    units = np.ones(m) if row_units is None else np.asarray(row_units, dtype=float)
     nfev = njev = 1
     B = _start_matrix(hessian, n)
     mu = np.zeros(m)
@@ -138,7 +143,7 @@ def run_sqp(
         viol = _violations(c, meq)
         h1 = abs(gs) + float(np.abs(lam) @ np.abs(c))
         mu = np.maximum(np.abs(lam), 0.5 * (mu + np.abs(lam)))
-        if h1 < acc and viol.sum() < acc:
+        if h1 < acc and float((viol / units).sum()) < acc:
             status = 0
             _call(callback, x)
             break
@@ -147,7 +152,7 @@ def run_sqp(
         if h3 >= 0.0:  # not a descent direction of the merit function: B to the identity
             resets += 1
             if resets > MAX_RESETS:
-                status = 0 if _relaxed_converged(f, f0, s, c, meq, tol) else 8
+                status = 0 if _relaxed_converged(f, f0, s, c, meq, tol, units) else 8
                 break
             B = np.eye(n)
             continue
@@ -163,7 +168,7 @@ def run_sqp(
                 break
             alpha = max(h3 / (2.0 * (h3 - dmerit)), ALPHA_MIN)
             h3, s = alpha * h3, alpha * s
-        if (abs(f - f0) < acc or np.linalg.norm(s) < acc) and viol.sum() < acc:
+        if (abs(f - f0) < acc or np.linalg.norm(s) < acc) and float((viol / units).sum()) < acc:
             status = 0
             _call(callback, x)
             break
@@ -189,11 +194,13 @@ def run_scipy_slsqp(
     ftol: float,
     callback: Callable[[Array], None] | None = None,
     hessian: Array | None = None,
+    row_units: Array | None = None,
 ) -> SqpResult:
     """The same problem through ``scipy.optimize.minimize(method="SLSQP")`` (Kraft's own
-    code, its QPs by NNLS), from the identity (``hessian`` is not used; none is returned):
-    the planner's last try before it answers "no plan". The two take the same iterates on
-    short runs; on C2's long ones they part ways, and each finds plans the other misses."""
+    code, its QPs by NNLS), from the identity (``hessian`` and ``row_units`` are not used; no
+    Hessian is returned): the planner's last try before it answers "no plan". The two take
+    the same iterates on short runs; on C2's long ones they part ways, and each finds plans
+    the other misses."""
     stopped = []
 
     def cb(xk: Array) -> None:
@@ -241,8 +248,11 @@ def _violations(c: Array, meq: int) -> Array:
     return out
 
 
-def _relaxed_converged(f: float, f0: float, s: Array, c: Array, meq: int, tol: float) -> bool:
-    return (abs(f - f0) < tol or float(np.linalg.norm(s)) < tol) and _violations(c, meq).sum() < tol
+def _relaxed_converged(
+    f: float, f0: float, s: Array, c: Array, meq: int, tol: float, units: Array
+) -> bool:
+    small = abs(f - f0) < tol or float(np.linalg.norm(s)) < tol
+    return small and float((_violations(c, meq) / units).sum()) < tol
 
 
 def _start_matrix(hessian: Array | None, n: int) -> Array:
