@@ -353,3 +353,36 @@ def test_row_units_change_only_when_a_run_counts_itself_converged():
     for a, b in zip(loose_seen, plain_seen[: len(loose_seen)], strict=True):
         np.testing.assert_array_equal(a, b)
     assert ftol <= abs(eq[0](loose.x)[0]) < 100 * ftol
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_working_set_qp_is_the_qp_over_all_rows(monkeypatch, seed):
+    """A subproblem is solved over a working set of rows, grown by the rows its step breaks:
+    the step and the multipliers are those of DAQP given every row at once, also when the
+    first working set (here 5 rows of 400) misses rows that bind, and when the linearization
+    is inconsistent (the relaxed QP)."""
+    rng = np.random.default_rng(seed)
+    n, m, meq = 8, 400, 2
+    Q = rng.standard_normal((n, n))
+    B = Q @ Q.T + 0.1 * np.eye(n)
+    g = rng.standard_normal(n)
+    A = rng.standard_normal((m, n))
+    c = rng.uniform(0.5, 3.0, m)  # d = 0 keeps them: the linearization is consistent
+    c[:meq] = rng.standard_normal(meq) * 0.01
+    lo, hi = np.full(n, -2.0), np.full(n, 2.0)
+    monkeypatch.setattr(sqp, "WORKING_ROWS", 5)
+    for inconsistent in (False, True):
+        cc = c.copy()
+        if inconsistent:  # two rows that cannot both hold within the bounds
+            A[10], A[11], cc[10], cc[11] = A[12], -A[12], -50.0, -50.0
+        step = sqp._search_direction(B, g, A, cc, meq, lo, hi)
+        assert not isinstance(step, int)
+        monkeypatch.setattr(sqp, "WORKING_ROWS", 10_000)  # every row at once
+        ref = sqp._search_direction(B, g, A, cc, meq, lo, hi)
+        monkeypatch.setattr(sqp, "WORKING_ROWS", 5)
+        assert not isinstance(ref, int)
+        assert (step[2] < 1.0) == inconsistent
+        np.testing.assert_allclose(step[0], ref[0], atol=1e-9)
+        np.testing.assert_allclose(step[1], ref[1], atol=1e-8)
+        assert step[2] == pytest.approx(ref[2], abs=1e-9)
+        assert np.count_nonzero(ref[1][meq:]) > 0  # some inequality binds

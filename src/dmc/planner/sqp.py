@@ -69,6 +69,12 @@ _INFEASIBLE = -1
 #: subproblem that needs more is treated as unsolved (B is reset to the identity, as SLSQP
 #: does for a failed subproblem): that C2 took 2.0 s, 246 iterations, to a path 3 % shorter.
 QP_ITER_LIMIT = 200
+#: A QP subproblem is solved over a working set of its rows: it starts with the equalities, the
+#: violated rows and the WORKING_ROWS rows nearest their linearized boundary, and adds every
+#: row its step breaks until the step keeps them all (the QP's own solution: it is convex).
+#: DAQP's setup factors and transforms every row it is given (~0.5 ms for C2's ~3,000 rows,
+#: more than its solve); a step binds a few dozen.
+WORKING_ROWS = 100
 STOPPED = -1  # the status of a run the callback ended (SLSQP's mode between iterations)
 MAX_CONDITION = 1e5  # a carried B's eigenvalues are raised to at least its largest / this
 
@@ -302,11 +308,10 @@ def _search_direction(
     upper = np.concatenate([d_hi, -c])
     upper[n + meq :] = INF
     lower = np.concatenate([d_lo, -c])
-    d, _, flag, info = daqp.solve(
-        B, np.ascontiguousarray(g), A, upper, lower, sense, iter_limit=QP_ITER_LIMIT
-    )
+    first = _first_rows(A, c, meq)
+    d, flag, lam = _working_set_qp(B, np.ascontiguousarray(g), A, upper, lower, sense, first)
     if flag in _OPTIMAL:
-        return np.asarray(d), -np.asarray(info["lam"])[n:], 1.0
+        return d, -lam, 1.0
     if flag != _INFEASIBLE:
         return 3
     # inconsistent linearization: relax the equalities and the violated inequalities by ξ
@@ -321,16 +326,59 @@ def _search_direction(
     curv = XI_CURVATURE
     for _ in range(MAX_INCONSISTENT + 1):
         Ba[n, n] = curv
-        da, _, flag, info = daqp.solve(
-            Ba, ga, Aa, upper_a, lower_a, sense_a, iter_limit=QP_ITER_LIMIT
-        )
+        da, flag, lam = _working_set_qp(Ba, ga, Aa, upper_a, lower_a, sense_a, first)
         if flag in _OPTIMAL:
-            da = np.asarray(da)
-            return da[:n], -np.asarray(info["lam"])[n + 1 :], 1.0 - float(da[n])
+            return da[:n], -lam, 1.0 - float(da[n])
         if flag != _INFEASIBLE:
             return 3
         curv *= 10.0
     return 4
+
+
+def _first_rows(A: Array, c: Array, meq: int) -> Array:
+    """The rows a QP subproblem starts its working set with (sorted indices): the equalities,
+    the violated inequalities, and the WORKING_ROWS inequalities nearest their linearized
+    boundary (c_j / |∇c_j|); all rows when there are not many more."""
+    m = len(c)
+    if m <= 2 * WORKING_ROWS + meq:
+        return np.arange(m)
+    dist = c[meq:] / np.maximum(np.linalg.norm(A[meq:], axis=1), 1e-300)
+    near = np.argpartition(dist, WORKING_ROWS)[:WORKING_ROWS]
+    keep = np.zeros(m - meq, dtype=bool)
+    keep[near] = True
+    keep |= c[meq:] < 0.0
+    return np.concatenate([np.arange(meq), meq + np.flatnonzero(keep)])
+
+
+def _working_set_qp(
+    H: Array, f: Array, A: Array, upper: Array, lower: Array, sense: Array, rows: Array
+) -> tuple[Array, int, Array]:
+    """DAQP on min ½ dᵀ H d + fᵀ d, lower <= (d, A d) <= upper (the first len(f) entries of
+    the bounds are d's own), solved over a working set of A's rows: first ``rows``, then
+    every row the step breaks added, until the step keeps them all. The QP is convex, so a
+    step that keeps the rows left out is the QP's own solution (their multipliers 0), and a
+    working set with no solution means the QP has none. Returns (d, DAQP's exit flag, the
+    multipliers of A's rows in DAQP's signs (m,))."""
+    n, m = len(f), A.shape[0]
+    lam = np.zeros(m)
+    while True:
+        full = len(rows) == m
+        sub = np.concatenate([np.arange(n), n + rows])
+        A_w = A if full else np.ascontiguousarray(A[rows])
+        d, _, flag, info = daqp.solve(
+            H, f, A_w, upper[sub], lower[sub], sense[sub], iter_limit=QP_ITER_LIMIT
+        )
+        d = np.asarray(d)
+        if flag not in _OPTIMAL or full:
+            lam[rows] = np.asarray(info["lam"])[n:]
+            return d, int(flag), lam
+        Ad = A @ d
+        broken = (Ad > upper[n:]) | (Ad < lower[n:])
+        broken[rows] = False
+        if not broken.any():
+            lam[rows] = np.asarray(info["lam"])[n:]
+            return d, int(flag), lam
+        rows = np.union1d(rows, np.flatnonzero(broken))
 
 
 class SqpResult(NamedTuple):
