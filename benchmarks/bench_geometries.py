@@ -2,8 +2,10 @@
 of ``dmc.chaser_variants`` (mount point and orientation, link lengths 0.7-1.3x, joint axes),
 each on its own grasp point about 0.7 m from where its end effector starts. Cold solves of
 C1-C4 and warm re-solves of C1 and C2 after moving the grasp point by up to 2 cm; medians.
+With ``--nearby N``, also cold solves at N other grasp points within 2 cm of each chaser's
+(the same N for every chaser and case): how many are planned, and the median time of all.
 
-    python benchmarks/bench_geometries.py [--repeats 3] [--cases C1 C2 C3 C4]
+    python benchmarks/bench_geometries.py [--repeats 3] [--cases C1 C2 C3 C4] [--nearby 0]
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--cases", nargs="*", default=["C1", "C2", "C3", "C4"])
+    ap.add_argument("--nearby", type=int, default=0, help="cold solves at N nearby grasp points")
     a = ap.parse_args()
     folder = tempfile.mkdtemp(prefix="dmc-variants-")
     robots = [("package (paper scenario)", ChaserModel.from_urdf(), PAPER_SCENARIO)]
@@ -69,6 +72,30 @@ def main() -> None:
         print(f"{name:26s} {target:28s} " + " ".join(f"{c:>16s}" for c in cells), flush=True)
     for n in notes:
         print("note:", n)
+    if a.nearby:
+        _nearby(robots, a.cases, a.nearby)
+
+
+def _nearby(robots, cases: list[str], n: int) -> None:
+    """Cold solves at n grasp points within 2 cm of each chaser's own (one draw for all)."""
+    offsets = np.random.default_rng(1).uniform(-0.02, 0.02, (n, 3))
+    print(f"\ncold at {n} grasp points within 2 cm: planned / {n}, median [s] (all), slowest [s]")
+    print(f"{'chaser':26s} " + " ".join(f"{c:>20s}" for c in cases))
+    for name, model, s in robots:
+        cells = []
+        for case in cases:
+            times, planned = [], 0
+            for off in offsets:
+                sc = s.with_(case=case, target=tuple(float(x) for x in np.array(s.target) + off))
+                t0 = time.perf_counter()
+                try:
+                    plan(model, sc)
+                    planned += 1
+                except DmcError:
+                    pass
+                times.append(time.perf_counter() - t0)
+            cells.append(f"{planned:2d} {statistics.median(times):6.3f} {max(times):7.2f}")
+        print(f"{name:26s} " + " ".join(f"{c:>20s}" for c in cells), flush=True)
 
 
 if __name__ == "__main__":

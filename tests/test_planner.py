@@ -283,22 +283,33 @@ def test_bad_inputs_name_the_field(model, changes, field, text):
     assert exc.value.field == field
 
 
-def test_a_detour_finds_the_plan_the_straight_route_misses(model):
-    """C2 to (1.879, -1.769, 1.525) m: from the straight joint path SLSQP ends with a link in
-    the chaser's body; before calling the request infeasible, ``plan`` tries the joint path of
-    the flyable C1 plan, which detours, and finds a plan that keeps every limit."""
+def test_a_detour_finds_the_plan_the_straight_route_misses(variant_models):
+    """C2 on long_arm, to (-1.518, -2.937, 2.73) m (its own grasp point, rounded to the mm):
+    from the straight joint path SLSQP ends 1.75 mm off it at its iteration limit; before
+    calling the request infeasible, ``plan`` tries the joint path of the flyable C1 plan,
+    which detours, and finds a plan that keeps every limit. (The paper's chaser had such a
+    request, 8 cm from its grasp point, until feasibility restoration let the straight start
+    plan it.)"""
     from dmc import InfeasiblePlanError
+    from dmc.chaser_variants import VARIANTS, variant_scenario
     from dmc.planner.problem import build_problem
     from dmc.planner.solve import solve
 
-    s = PAPER_SCENARIO.with_(case="C2", target=(1.879, -1.769, 1.525))
+    v = next(v for v in VARIANTS if v.name == "long_arm")
+    model = variant_models[v.name]
+    s = variant_scenario(model, v.q0_deg).with_(case="C2", target=(-1.518, -2.937, 2.73))
     with pytest.raises(InfeasiblePlanError):
         solve(build_problem(model, s, start="straight"))
     res = plan(model, s)
+    flyable = build_problem(model, s, start="flyable").x0  # the plan started on the detour
+    np.testing.assert_allclose(res.x0, flyable, rtol=1e-9, atol=1e-12)
     m = res.metrics
     assert m.final_position_error_m < 1e-3 and m.max_abs_tau_Nm <= s.tau_max * (1 + 1e-6)
+    assert m.final_velocity_error_mps < 1e-4
     assert m.min_clearance_m >= s.clearance - 5e-4
     assert m.max_base_attitude_deviation_rad < 1e-9
+    q, lo, hi = res.trajectory.q_arm, model.q_lower[model.arm], model.q_upper[model.arm]
+    assert np.all(q >= lo - 1e-6) and np.all(q <= hi + 1e-6)
 
 
 def test_an_infeasible_answer_says_which_starts_were_tried(model):

@@ -386,3 +386,39 @@ def test_the_working_set_qp_is_the_qp_over_all_rows(monkeypatch, seed):
         np.testing.assert_allclose(step[1], ref[1], atol=1e-8)
         assert step[2] == pytest.approx(ref[2], abs=1e-9)
         assert np.count_nonzero(ref[1][meq:]) > 0  # some inequality binds
+
+
+@pytest.mark.parametrize("x0", [(0.05, -0.02), (-1.0, 0.3)])
+def test_a_run_whose_relaxed_qps_stall_restores_feasibility_first(monkeypatch, x0):
+    """From these starts the linearization of sin(3 x0) + x1³ = 2.5 with x0 - x1² + 1 >= 0
+    in the box |x| <= 1.5 stays inconsistent, the relaxed QPs take slivers of their steps,
+    and SLSQP's method alone ends on an ascent direction; with the restoration phase
+    (Levenberg-Marquardt on the violation) the run reaches the optimum: feasible, and the
+    KKT conditions hold (checked by a linear programme of its own)."""
+
+    def f(x):
+        return float(x[0] + 2.0 * x[1])
+
+    def g(x):
+        return np.array([1.0, 2.0])
+
+    eq = (
+        lambda x: np.array([np.sin(3.0 * x[0]) + x[1] ** 3 - 2.5]),
+        lambda x: np.array([[3.0 * np.cos(3.0 * x[0]), 3.0 * x[1] ** 2]]),
+    )
+    ineq = (lambda x: np.array([x[0] - x[1] ** 2 + 1.0]), lambda x: np.array([[1.0, -2.0 * x[1]]]))
+    bounds = [(-1.5, 1.5)] * 2
+    restored = []
+    real = sqp._restore
+
+    def counting(*args, **kw):
+        restored.append(1)
+        return real(*args, **kw)
+
+    monkeypatch.setattr(sqp, "_restore", counting)
+    res = sqp.run_sqp(f, g, eq, ineq, np.array(x0), bounds, 200, 1e-10)
+    assert restored and res.success
+    assert abs(eq[0](res.x)[0]) < 1e-8 and ineq[0](res.x)[0] > -1e-8
+    assert _kkt_residual(g, eq, ineq, res.x, bounds) < 1e-6
+    monkeypatch.setattr(sqp, "MAX_RESTORATIONS", 0)
+    assert not sqp.run_sqp(f, g, eq, ineq, np.array(x0), bounds, 200, 1e-10).success

@@ -9,6 +9,12 @@ problem through NNLS over all the rows: measured on the paper's C2, 11-45 ms per
 starts from the unconstrained step and adds only the rows that bind: 0.3-1.4 ms on the same
 subproblems.
 
+Each QP is solved over a working set of its rows (``WORKING_ROWS``), grown by the rows its
+step breaks: the QP's own solution, with DAQP's setup on a few hundred rows instead of
+thousands. A run whose relaxed QPs stall (see below) restores feasibility first, by
+Levenberg-Marquardt on the violation alone (``STALL_XI``), as filter SQP methods do
+(Fletcher and Leyffer 2002).
+
 Everything else is Kraft's algorithm, step for step (``slsqp_optmz.f``): the QP with the
 damped-BFGS Hessian B of the Lagrangian, the augmented QP with one relaxation variable ξ when
 the linearization is inconsistent (constraints c (1 - ξ) + A d, ξ's curvature 100, times 10
@@ -69,6 +75,25 @@ _INFEASIBLE = -1
 #: subproblem that needs more is treated as unsolved (B is reset to the identity, as SLSQP
 #: does for a failed subproblem): that C2 took 2.0 s, 246 iterations, to a path 3 % shorter.
 QP_ITER_LIMIT = 200
+#: Feasibility restoration. SLSQP's relaxed QP scales its whole step by 1 - ξ when the
+#: linearization is inconsistent; from a start deep in the constraints (C2's straight start
+#: near the paper's grasp point: 800 clearance rows broken) it can take slivers of 1e-4 of
+#: its step for 200 iterations and end with nothing. After STALL_STEPS iterations in a row
+#: whose relaxed QP took less than STALL_XI of its step, the run first minimises the
+#: violation alone by Levenberg-Marquardt (at most RESTORE_STEPS steps, stopping when the
+#: linearization is consistent again or the violation stalls), then goes on from the identity,
+#: at most MAX_RESTORATIONS times per run. Measured on C2 at 48 grasp points (each of the
+#: four chasers' own and 11 up to 2 cm from it): 42 planned in 178 s without it, 46 in 58 s
+#: with it (one fewer on corner_mount, three more on the package's, one more on
+#: short_arm_tilted, whose median fell from 1.7 to 0.9 s); the paper's own C2 does not stall
+#: and is unchanged (38 iterations).
+STALL_XI = 0.02
+STALL_STEPS = 5
+MAX_RESTORATIONS = 2
+RESTORE_STEPS = 60
+RESTORE_WINDOW = 5
+RESTORE_GAIN = 0.9
+RESTORE_DAMPING, RESTORE_DAMPING_MIN, RESTORE_DAMPING_MAX = 1e-3, 1e-9, 1e8
 #: A QP subproblem is solved over a working set of its rows: it starts with the equalities, the
 #: violated rows and the WORKING_ROWS rows nearest their linearized boundary, and adds every
 #: row its step breaks until the step keeps them all (the QP's own solution: it is convex).
@@ -125,6 +150,7 @@ def run_sqp(
     B = _start_matrix(hessian, n)
     mu = np.zeros(m)
     resets, nit, status = 0, 0, 9
+    stalled = restorations = 0
     f0 = f
     s: Array = np.zeros(n)
     while True:
@@ -143,6 +169,21 @@ def run_sqp(
             status = step
             break
         s, lam, h4 = step
+        stalled = stalled + 1 if h4 < STALL_XI else 0
+        if stalled >= STALL_STEPS and restorations < MAX_RESTORATIONS:
+            # the relaxed QPs keep taking a sliver of their step: restore feasibility first
+            restorations += 1
+            stalled = 0
+            out = _restore(values, jacobians, (x, f, c, g, A), meq, lo, hi, maxiter - nit, callback)
+            if out is None:
+                status = STOPPED
+                break
+            (x, f, c, g, A), steps, evals = out
+            nit += steps
+            nfev += evals
+            njev += steps
+            B, mu = np.eye(n), np.zeros(m)
+            continue
         v_old = g - A.T @ lam  # the Lagrangian's gradient, with this step's multipliers
         f0, x0_it = f, x.copy()
         gs = float(g @ s)
@@ -235,6 +276,59 @@ def run_scipy_slsqp(
         np.asarray(res.x, dtype=float), float(res.fun), int(res.nit), int(res.nfev),
         int(getattr(res, "njev", 0)), status, str(res.message), status == 0, None,
     )  # fmt: skip
+
+
+def _restore(
+    values: Callable[[Array], tuple[float, Array]],
+    jacobians: Callable[[Array], tuple[Array, Array]],
+    point: tuple[Array, float, Array, Array, Array],
+    meq: int,
+    lo: Array,
+    hi: Array,
+    budget: int,
+    callback: Callable[[Array], None] | None,
+) -> tuple[tuple[Array, float, Array, Array, Array], int, int] | None:
+    """Feasibility restoration: Levenberg-Marquardt steps on ½ |r(x)|², r the equality rows
+    and the inequality rows' shortfalls min(c, 0), within the bounds, from ``point`` = (x, f,
+    c, g, A), until the QP's linearization is consistent again, |r|² shrinks by less than
+    1 - RESTORE_GAIN over RESTORE_WINDOW steps (a local minimum of the violation, or a creep
+    towards one), or after RESTORE_STEPS (at most ``budget``) steps. Returns (the point
+    reached, steps taken, value evaluations), or None if the callback ended the run there."""
+    x, f, c, g, A = point
+    n = len(x)
+    damping, steps, evals = RESTORE_DAMPING, 0, 0
+    history: list[float] = []
+    while steps < min(RESTORE_STEPS, budget):
+        keep = np.ones(len(c), dtype=bool)
+        keep[meq:] = c[meq:] < 0.0
+        r, J = c[keep], A[keep]
+        phi = float(r @ r)
+        history.append(phi)
+        if len(history) > RESTORE_WINDOW and phi > RESTORE_GAIN * history[-1 - RESTORE_WINDOW]:
+            break
+        H, grad_phi = J.T @ J, J.T @ r
+        scale = np.diag(H) + 1e-12
+        while True:  # Levenberg-Marquardt: damp until the step lowers |r|²
+            d = np.linalg.solve(H + damping * np.diag(scale), -grad_phi)
+            x_new = np.clip(x + d, lo, hi)
+            f_new, c_new = values(x_new)
+            evals += 1
+            r_new = np.where(np.arange(len(c_new)) < meq, c_new, np.minimum(c_new, 0.0))
+            if float(r_new @ r_new) < phi:
+                damping = max(damping / 3.0, RESTORE_DAMPING_MIN)
+                break
+            damping *= 4.0
+            if damping > RESTORE_DAMPING_MAX:
+                return (x, f, c, g, A), steps, evals
+        x, f, c = x_new, f_new, c_new
+        g, A = jacobians(x)
+        steps += 1
+        if not _call(callback, x):
+            return None
+        step = _search_direction(np.eye(n), g, A, c, meq, lo - x, hi - x)
+        if not isinstance(step, int) and step[2] == 1.0:
+            break  # consistent: the SQP can take whole steps again
+    return (x, f, c, g, A), steps, evals
 
 
 def _call(callback: Callable[[Array], None] | None, x: Array) -> bool:
