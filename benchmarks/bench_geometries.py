@@ -4,8 +4,11 @@ each on its own grasp point about 0.7 m from where its end effector starts. Cold
 C1-C4 and warm re-solves of C1 and C2 after moving the grasp point by up to 2 cm; medians.
 With ``--nearby N``, also cold solves at N other grasp points within 2 cm of each chaser's
 (the same N for every chaser and case): how many are planned, and the median time of all.
+With ``--c3-targets``, also C3 cold at a grasp point of each chaser's that its three joints
+reach: the first, 0.7 m from the start, in 32 fixed directions, that C3 plans.
 
     python benchmarks/bench_geometries.py [--repeats 3] [--cases C1 C2 C3 C4] [--nearby 0]
+                                          [--c3-targets]
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ import time
 import numpy as np
 
 from dmc import PAPER_SCENARIO, ChaserModel, DmcError, plan
-from dmc.chaser_variants import VARIANTS, variant_scenario, write_variants
+from dmc.chaser_variants import MORE_DIRECTIONS, VARIANTS, variant_scenario, write_variants
 
 
 def _median(xs: list[float]) -> str:
@@ -30,6 +33,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--cases", nargs="*", default=["C1", "C2", "C3", "C4"])
     ap.add_argument("--nearby", type=int, default=0, help="cold solves at N nearby grasp points")
+    ap.add_argument("--c3-targets", action="store_true", help="C3 at grasp points it reaches")
     a = ap.parse_args()
     folder = tempfile.mkdtemp(prefix="dmc-variants-")
     robots = [("package (paper scenario)", ChaserModel.from_urdf(), PAPER_SCENARIO)]
@@ -74,6 +78,32 @@ def main() -> None:
         print("note:", n)
     if a.nearby:
         _nearby(robots, a.cases, a.nearby)
+    if a.c3_targets:
+        _c3_targets(robots[1:], a.repeats)
+
+
+def _c3_targets(robots, repeats: int) -> None:
+    """C3 cold at the first grasp point of each chaser's, 0.7 m from its start in one of
+    MORE_DIRECTIONS, that C3 plans (the search itself not timed)."""
+    print("\nC3 at a grasp point its three joints reach: cold median [s] (iterations)")
+    for name, model, s in robots:
+        t0 = time.perf_counter()
+        q0_deg = np.degrees(s.q0_arm)
+        try:
+            sc = variant_scenario(model, q0_deg, case="C3", directions=MORE_DIRECTIONS)
+        except DmcError:
+            took = time.perf_counter() - t0
+            print(f"{name:26s} none of {len(MORE_DIRECTIONS)} directions ({took:.1f} s)")
+            continue
+        times, its = [], []
+        for _ in range(repeats):
+            t1 = time.perf_counter()
+            res = plan(model, sc)
+            times.append(time.perf_counter() - t1)
+            its.append(res.report.iterations)
+        target = "[" + ", ".join(f"{x:.3f}" for x in sc.target) + "]"
+        it = statistics.median(its)
+        print(f"{name:26s} {target:28s} {_median(times)} ({it:.0f})", flush=True)
 
 
 def _nearby(robots, cases: list[str], n: int) -> None:

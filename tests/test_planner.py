@@ -525,3 +525,29 @@ def test_the_optimizer_counts_each_final_state_row_converged_at_a_tenth_of_its_t
         else:
             assert n_eq == 6
         np.testing.assert_array_equal(units[n_eq:], 1.0)
+
+
+def test_a_variant_scenario_for_a_case_is_one_that_case_plans(variant_models):
+    """``variant_scenario(..., case=...)`` gives the first grasp point 0.7 m from the start
+    that the case plans: C3's three joints reach one on corner_mount (its plan keeps the
+    clearance and reaches the grasp point, measured on the plan), none on long_arm (refused
+    with the case named)."""
+    from dmc import DmcError
+    from dmc.chaser_variants import MORE_DIRECTIONS, VARIANTS, variant_scenario
+    from dmc.planner.guess import dmc_position
+
+    v = {v.name: v for v in VARIANTS}
+    m = variant_models["corner_mount"]
+    s = variant_scenario(m, v["corner_mount"].q0_deg, case="C3", directions=MORE_DIRECTIONS)
+    q0 = np.asarray(s.q0_arm)
+    assert np.linalg.norm(np.asarray(s.target) - dmc_position(m, q0, q0)) == pytest.approx(
+        0.7, abs=1e-3
+    )
+    res = plan(m, s)
+    assert res.pivots is not None and len(res.pivots) == 3
+    assert res.metrics.final_position_error_m < 1e-3
+    assert res.metrics.min_clearance_m >= s.clearance - 5e-4
+    with pytest.raises(DmcError, match="that C3 plans"):
+        variant_scenario(
+            variant_models["long_arm"], v["long_arm"].q0_deg, case="C3", directions=MORE_DIRECTIONS
+        )

@@ -11,6 +11,7 @@ effector starts that its C1 plan reaches with the clearance kept.
 
 from __future__ import annotations
 
+import itertools
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
@@ -131,24 +132,35 @@ _DIRECTIONS = tuple(
     np.array(d) / np.linalg.norm(d)
     for d in ((1, -1, 0.5), (1, 0, 0.5), (0, -1, 0.5), (1, -1, -0.3), (-1, -1, 0.5), (1, 1, 0.5))
 )
+#: ... and after those, for a case that reaches few points (C3 moves three joints): the 26
+#: directions to a cube's corners, edges and faces
+MORE_DIRECTIONS = _DIRECTIONS + tuple(
+    np.array(d) / np.linalg.norm(d) for d in itertools.product((-1, 0, 1), repeat=3) if any(d)
+)
 
 
-def variant_scenario(model: ChaserModel, q0_deg, distance_m: float = 0.7):
+def variant_scenario(
+    model: ChaserModel, q0_deg, distance_m: float = 0.7, case: str = "C1", directions=None
+):
     """The paper's scenario moved to this chaser: start ``q0_deg``, and the first grasp point
-    ``distance_m`` from the end effector's start (in a fixed list of directions) that C1 plans
-    with the clearance kept. Raises :class:`DmcError` if none does."""
+    ``distance_m`` from the end effector's start (in ``directions``, by default a fixed list
+    of six) that ``case`` plans with the clearance kept. Raises :class:`DmcError` if none
+    does."""
     from dmc.planner import PAPER_SCENARIO, plan
     from dmc.planner.guess import dmc_position
 
     q0 = np.radians(np.asarray(q0_deg, dtype=float))
     p0 = dmc_position(model, q0, q0)
-    base = PAPER_SCENARIO.with_(q0_arm=tuple(float(a) for a in q0), case="C1")
+    base = PAPER_SCENARIO.with_(q0_arm=tuple(float(a) for a in q0), case=case)
     last = None
-    for d in _DIRECTIONS:
+    for d in _DIRECTIONS if directions is None else directions:
         s = base.with_(target=tuple(float(x) for x in np.round(p0 + distance_m * d, 4)))
         try:
             plan(model, s)
             return s
         except DmcError as exc:
             last = exc
-    raise DmcError(f"no grasp point {distance_m} m from the start of {model.urdf_path}: {last}")
+    raise DmcError(
+        f"no grasp point {distance_m} m from the start of {model.urdf_path} that {case} plans: "
+        f"{last}"
+    )

@@ -429,7 +429,7 @@ def _search_direction(
     return 4
 
 
-def _first_rows(A: Array, c: Array, meq: int) -> Array:
+def _first_rows(A: Array, c: Array, meq: int) -> NDArray[np.intp]:
     """The rows a QP subproblem starts its working set with (sorted indices): the equalities,
     the violated inequalities, and the WORKING_ROWS inequalities nearest their linearized
     boundary (c_j / |∇c_j|); all rows when there are not many more."""
@@ -445,7 +445,13 @@ def _first_rows(A: Array, c: Array, meq: int) -> Array:
 
 
 def _working_set_qp(
-    H: Array, f: Array, A: Array, upper: Array, lower: Array, sense: Array, rows: Array
+    H: Array,
+    f: Array,
+    A: Array,
+    upper: Array,
+    lower: Array,
+    sense: NDArray[np.int32],
+    rows: NDArray[np.intp],
 ) -> tuple[Array, int, Array]:
     """DAQP on min ½ dᵀ H d + fᵀ d, lower <= (d, A d) <= upper (the first len(f) entries of
     the bounds are d's own), solved over a working set of A's rows: first ``rows``, then
