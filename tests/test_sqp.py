@@ -388,13 +388,9 @@ def test_the_working_set_qp_is_the_qp_over_all_rows(monkeypatch, seed):
         assert np.count_nonzero(ref[1][meq:]) > 0  # some inequality binds
 
 
-@pytest.mark.parametrize("x0", [(0.05, -0.02), (-1.0, 0.3)])
-def test_a_run_whose_relaxed_qps_stall_restores_feasibility_first(monkeypatch, x0):
-    """From these starts the linearization of sin(3 x0) + x1³ = 2.5 with x0 - x1² + 1 >= 0
-    in the box |x| <= 1.5 stays inconsistent, the relaxed QPs take slivers of their steps,
-    and SLSQP's method alone ends on an ascent direction; with the restoration phase
-    (Levenberg-Marquardt on the violation) the run reaches the optimum: feasible, and the
-    KKT conditions hold (checked by a linear programme of its own)."""
+def _stalling_problem():
+    """min x0 + 2 x1 with sin(3 x0) + x1³ = 2.5 and x0 - x1² + 1 >= 0 in the box |x| <= 1.5:
+    from (0.05, -0.02) or (-1, 0.3) its linearization stays inconsistent."""
 
     def f(x):
         return float(x[0] + 2.0 * x[1])
@@ -407,7 +403,18 @@ def test_a_run_whose_relaxed_qps_stall_restores_feasibility_first(monkeypatch, x
         lambda x: np.array([[3.0 * np.cos(3.0 * x[0]), 3.0 * x[1] ** 2]]),
     )
     ineq = (lambda x: np.array([x[0] - x[1] ** 2 + 1.0]), lambda x: np.array([[1.0, -2.0 * x[1]]]))
-    bounds = [(-1.5, 1.5)] * 2
+    return f, g, eq, ineq, [(-1.5, 1.5)] * 2
+
+
+@pytest.mark.parametrize("x0", [(0.05, -0.02), (-1.0, 0.3)])
+def test_a_run_whose_relaxed_qps_stall_restores_feasibility_first(monkeypatch, x0):
+    """From these starts the linearization of sin(3 x0) + x1³ = 2.5 with x0 - x1² + 1 >= 0
+    in the box |x| <= 1.5 stays inconsistent, the relaxed QPs take slivers of their steps,
+    and SLSQP's method alone ends on an ascent direction; with the restoration phase
+    (Levenberg-Marquardt on the violation) the run reaches the optimum: feasible, and the
+    KKT conditions hold (checked by a linear programme of its own)."""
+
+    f, g, eq, ineq, bounds = _stalling_problem()
     restored = []
     real = sqp._restore
 
@@ -422,3 +429,29 @@ def test_a_run_whose_relaxed_qps_stall_restores_feasibility_first(monkeypatch, x
     assert _kkt_residual(g, eq, ineq, res.x, bounds) < 1e-6
     monkeypatch.setattr(sqp, "MAX_RESTORATIONS", 0)
     assert not sqp.run_sqp(f, g, eq, ineq, np.array(x0), bounds, 200, 1e-10).success
+
+
+def test_a_callback_that_ends_the_run_during_restoration_gets_its_iterate_back(monkeypatch):
+    """A preview's callback ends the run at the first iterate it accepts (StopIteration); when
+    that iterate is one of the feasibility restoration's, the run returns it (status
+    STOPPED), not the point the restoration started from."""
+    f, g, eq, ineq, bounds = _stalling_problem()
+    seen = []
+    restored = []
+    real = sqp._restore
+
+    def counting(*args, **kw):
+        restored.append(len(seen))
+        return real(*args, **kw)
+
+    def stop_in_restoration(x):
+        seen.append(np.array(x))
+        if restored:
+            raise StopIteration
+
+    monkeypatch.setattr(sqp, "_restore", counting)
+    x0 = np.array([0.05, -0.02])
+    res = sqp.run_sqp(f, g, eq, ineq, x0, bounds, 200, 1e-10, callback=stop_in_restoration)
+    assert restored and res.status == sqp.STOPPED
+    np.testing.assert_array_equal(res.x, seen[-1])
+    assert len(seen) == restored[0] + 1  # it stopped at the restoration's first step

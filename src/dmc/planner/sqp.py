@@ -174,14 +174,14 @@ def run_sqp(
             # the relaxed QPs keep taking a sliver of their step: restore feasibility first
             restorations += 1
             stalled = 0
-            out = _restore(values, jacobians, (x, f, c, g, A), meq, lo, hi, maxiter - nit, callback)
-            if out is None:
+            point, steps, evals, go_on = _restore(
+                values, jacobians, (x, f, c, g, A), meq, lo, hi, maxiter - nit, callback
+            )
+            x, f, c, g, A = point
+            nit, nfev, njev = nit + steps, nfev + evals, njev + steps
+            if not go_on:  # the callback ended the run at the restoration's last iterate
                 status = STOPPED
                 break
-            (x, f, c, g, A), steps, evals = out
-            nit += steps
-            nfev += evals
-            njev += steps
             B, mu = np.eye(n), np.zeros(m)
             continue
         v_old = g - A.T @ lam  # the Lagrangian's gradient, with this step's multipliers
@@ -287,13 +287,14 @@ def _restore(
     hi: Array,
     budget: int,
     callback: Callable[[Array], None] | None,
-) -> tuple[tuple[Array, float, Array, Array, Array], int, int] | None:
+) -> tuple[tuple[Array, float, Array, Array, Array], int, int, bool]:
     """Feasibility restoration: Levenberg-Marquardt steps on ½ |r(x)|², r the equality rows
     and the inequality rows' shortfalls min(c, 0), within the bounds, from ``point`` = (x, f,
     c, g, A), until the QP's linearization is consistent again, |r|² shrinks by less than
     1 - RESTORE_GAIN over RESTORE_WINDOW steps (a local minimum of the violation, or a creep
-    towards one), or after RESTORE_STEPS (at most ``budget``) steps. Returns (the point
-    reached, steps taken, value evaluations), or None if the callback ended the run there."""
+    towards one), or after RESTORE_STEPS (at most ``budget``) steps; the callback runs at each
+    step's iterate. Returns (the point reached, steps taken, value evaluations, False if the
+    callback ended the run there)."""
     x, f, c, g, A = point
     n = len(x)
     damping, steps, evals = RESTORE_DAMPING, 0, 0
@@ -319,16 +320,16 @@ def _restore(
                 break
             damping *= 4.0
             if damping > RESTORE_DAMPING_MAX:
-                return (x, f, c, g, A), steps, evals
+                return (x, f, c, g, A), steps, evals, True
         x, f, c = x_new, f_new, c_new
         g, A = jacobians(x)
         steps += 1
         if not _call(callback, x):
-            return None
+            return (x, f, c, g, A), steps, evals, False
         step = _search_direction(np.eye(n), g, A, c, meq, lo - x, hi - x)
         if not isinstance(step, int) and step[2] == 1.0:
             break  # consistent: the SQP can take whole steps again
-    return (x, f, c, g, A), steps, evals
+    return (x, f, c, g, A), steps, evals, True
 
 
 def _call(callback: Callable[[Array], None] | None, x: Array) -> bool:
