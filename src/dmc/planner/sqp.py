@@ -300,9 +300,10 @@ def _restore(
     damping, steps, evals = RESTORE_DAMPING, 0, 0
     history: list[float] = []
     while steps < min(RESTORE_STEPS, budget):
-        keep = np.ones(len(c), dtype=bool)
-        keep[meq:] = c[meq:] < 0.0
-        r, J = c[keep], A[keep]
+        r = _shortfalls(c, meq)
+        keep = r != 0.0
+        keep[:meq] = True  # the equalities steer the step even where they hold
+        r, J = r[keep], A[keep]
         phi = float(r @ r)
         history.append(phi)
         if len(history) > RESTORE_WINDOW and phi > RESTORE_GAIN * history[-1 - RESTORE_WINDOW]:
@@ -314,7 +315,7 @@ def _restore(
             x_new = np.clip(x + d, lo, hi)
             f_new, c_new = values(x_new)
             evals += 1
-            r_new = np.where(np.arange(len(c_new)) < meq, c_new, np.minimum(c_new, 0.0))
+            r_new = _shortfalls(c_new, meq)
             if float(r_new @ r_new) < phi:
                 damping = max(damping / 3.0, RESTORE_DAMPING_MIN)
                 break
@@ -340,6 +341,13 @@ def _call(callback: Callable[[Array], None] | None, x: Array) -> bool:
         except StopIteration:
             return False
     return True
+
+
+def _shortfalls(c: Array, meq: int) -> Array:
+    """(m,) each row's signed distance from holding: c for the equalities, min(c, 0) else."""
+    out = np.minimum(c, 0.0)
+    out[:meq] = c[:meq]
+    return out
 
 
 def _violations(c: Array, meq: int) -> Array:
@@ -470,12 +478,11 @@ def _working_set_qp(
             H, f, A_w, upper[sub], lower[sub], sense[sub], iter_limit=QP_ITER_LIMIT
         )
         d = np.asarray(d)
-        if flag not in _OPTIMAL or full:
-            lam[rows] = np.asarray(info["lam"])[n:]
-            return d, int(flag), lam
-        Ad = A @ d
-        broken = (Ad > upper[n:]) | (Ad < lower[n:])
-        broken[rows] = False
+        broken = np.zeros(m, dtype=bool)
+        if flag in _OPTIMAL and not full:  # the rows left out: does the step keep them?
+            Ad = A @ d
+            broken = (Ad > upper[n:]) | (Ad < lower[n:])
+            broken[rows] = False
         if not broken.any():
             lam[rows] = np.asarray(info["lam"])[n:]
             return d, int(flag), lam
