@@ -288,16 +288,17 @@ def test_a_detour_finds_the_plan_the_straight_route_misses(variant_models):
     from the straight joint path SLSQP ends 1.75 mm off it at its iteration limit; before
     calling the request infeasible, ``plan`` tries the joint path of the flyable C1 plan,
     which detours, and finds a plan that keeps every limit. (The paper's chaser had such a
-    request, 8 cm from its grasp point, until feasibility restoration let the straight start
+    request, 19 cm from its grasp point, until feasibility restoration let the straight start
     plan it.)"""
     from dmc import InfeasiblePlanError
-    from dmc.chaser_variants import VARIANTS, variant_scenario
+    from dmc.chaser_variants import VARIANTS
     from dmc.planner.problem import build_problem
     from dmc.planner.solve import solve
 
     v = next(v for v in VARIANTS if v.name == "long_arm")
     model = variant_models[v.name]
-    s = variant_scenario(model, v.q0_deg).with_(case="C2", target=(-1.518, -2.937, 2.73))
+    q0 = tuple(float(a) for a in np.radians(v.q0_deg))  # its start, as variant_scenario's
+    s = PAPER_SCENARIO.with_(q0_arm=q0, case="C2", target=(-1.518, -2.937, 2.73))
     with pytest.raises(InfeasiblePlanError):
         solve(build_problem(model, s, start="straight"))
     res = plan(model, s)
