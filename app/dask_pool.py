@@ -117,7 +117,7 @@ class DaskChannel:
         self,
         kind: str,
         scenario: dict,
-        warm: list | None = None,
+        warm: list | dict | None = None,
         extra: dict | None = None,
         interrupt: bool = True,  # on a cluster every newer request stops the running one
     ) -> int:

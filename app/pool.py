@@ -297,7 +297,7 @@ class PoolChannel:
         self,
         kind: str,
         scenario: dict,
-        warm: list | None = None,
+        warm: list | dict | None = None,
         extra: dict | None = None,
         interrupt: bool = True,
     ) -> int:

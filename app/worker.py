@@ -231,7 +231,7 @@ class SolveWorker:
         self,
         kind: str,
         scenario: dict,
-        warm: list | None = None,
+        warm: list | dict | None = None,
         extra: dict | None = None,
         interrupt: bool = True,
     ) -> int:

@@ -5,10 +5,12 @@ C1-C4 and warm re-solves of C1 and C2 after moving the grasp point by up to 2 cm
 With ``--nearby N``, also cold solves at N other grasp points within 2 cm of each chaser's
 (the same N for every chaser and case): how many are planned, and the median time of all.
 With ``--c3-targets``, also C3 cold at a grasp point of each chaser's that its three joints
-reach: the first, 0.7 m from the start, in 32 fixed directions, that C3 plans.
+reach: the first, 0.7 m from the start, in 32 fixed directions, that C3 plans. With
+``--blind``, all of it without the collision constraints (the paper's problem: the same grasp
+points, chosen as those C1 plans with the clearance kept).
 
     python benchmarks/bench_geometries.py [--repeats 3] [--cases C1 C2 C3 C4] [--nearby 0]
-                                          [--c3-targets]
+                                          [--c3-targets] [--blind]
 """
 
 from __future__ import annotations
@@ -34,15 +36,21 @@ def main() -> None:
     ap.add_argument("--cases", nargs="*", default=["C1", "C2", "C3", "C4"])
     ap.add_argument("--nearby", type=int, default=0, help="cold solves at N nearby grasp points")
     ap.add_argument("--c3-targets", action="store_true", help="C3 at grasp points it reaches")
+    ap.add_argument("--blind", action="store_true", help="without the collision constraints")
     a = ap.parse_args()
     folder = tempfile.mkdtemp(prefix="dmc-variants-")
     robots = [("package (paper scenario)", ChaserModel.from_urdf(), PAPER_SCENARIO)]
     for v, path in zip(VARIANTS, write_variants(folder), strict=True):
         m = ChaserModel.from_urdf(path)
         robots.append((v.name, m, variant_scenario(m, v.q0_deg)))
+    if a.blind:
+        robots = [(name, m, s.with_(avoid_collisions=False)) for name, m, s in robots]
     plan(robots[0][1], PAPER_SCENARIO)  # load the compiled kernels once
     rng = np.random.default_rng(0)
-    print("cold / warm medians [s] (iterations); '-': no feasible plan (reason below)")
+    print(
+        "cold / warm medians [s] (iterations); '-': no feasible plan (reason below)"
+        + ("; shape-blind (no clearance)" if a.blind else "")
+    )
     print(f"{'chaser':26s} {'target [m]':28s} " + " ".join(f"{c:>16s}" for c in a.cases))
     notes = []
     for name, model, s in robots:
@@ -91,6 +99,7 @@ def _c3_targets(robots, repeats: int) -> None:
         q0_deg = np.degrees(s.q0_arm)
         try:
             sc = variant_scenario(model, q0_deg, case="C3", directions=MORE_DIRECTIONS)
+            sc = sc.with_(avoid_collisions=s.avoid_collisions)
         except DmcError:
             took = time.perf_counter() - t0
             print(f"{name:26s} none of {len(MORE_DIRECTIONS)} directions ({took:.1f} s)")

@@ -295,7 +295,7 @@ def distances_below(
     down to the threshold (``_distance_kernels.clearances_below``; the bound of
     :func:`dense_least_clearance`). For picking what comes near, at a fraction of the cost."""
     motion = _motion(cm, model, q_arm, R_inertial_target, p_inertial_target, r_g0)
-    return _distance_kernels.clearances_below(
+    return _distance_kernels.clearances_below(  # type: ignore[call-arg]  # numba's stub
         *motion, int(stride), frame_radii(cm), float(threshold)
     )
 
@@ -354,7 +354,7 @@ def sphere_distances(
     tR = np.ascontiguousarray(np.broadcast_to(R_inertial_target, (M, 3, 3)), dtype=float)
     tp = np.ascontiguousarray(np.broadcast_to(p_inertial_target, (M, 3)), dtype=float)
     items = np.asarray(items, dtype=np.int64).reshape(-1, 2)
-    D, G = _distance_kernels.sphere_clearances(
+    D, G = _distance_kernels.sphere_clearances(  # type: ignore[call-arg]  # numba's stub
         Q,
         np.ascontiguousarray(items[:, 0]),
         np.ascontiguousarray(items[:, 1]),
@@ -422,7 +422,9 @@ def dense_least_clearance(
     if (len(q_arm) - 1) % stride:
         raise ValueError(f"{len(q_arm)} samples are not a whole number of intervals of {stride}")
     motion = _motion(cm, model, q_arm, R_inertial_target, p_inertial_target, r_g0)
-    d, p, n, at_anchors = _distance_kernels.least_clearance_dense(*motion, stride, frame_radii(cm))
+    d, p, n, at_anchors = _distance_kernels.least_clearance_dense(  # type: ignore[call-arg]
+        *motion, stride, frame_radii(cm)
+    )  # numba's stub counts no arguments
     return Clearance(float(d), cm.pair_bodies[p], cm.pair_parts[p], float(t[n]), at_anchors)
 
 

@@ -385,8 +385,18 @@ def _solve_on_grid(
         assert d is not None
         return d
 
-    eq = (lambda x: problem.evaluate(x).eq, lambda x: problem.evaluate(x, True).d_eq)
-    ineq = (lambda x: problem.evaluate(x).ineq, lambda x: problem.evaluate(x, True).d_ineq)
+    def d_eq(x: NDArray) -> NDArray:
+        d = problem.evaluate(x, True).d_eq
+        assert d is not None
+        return d
+
+    def d_ineq(x: NDArray) -> NDArray:
+        d = problem.evaluate(x, True).d_ineq
+        assert d is not None
+        return d
+
+    eq = (lambda x: problem.evaluate(x).eq, d_eq)
+    ineq = (lambda x: problem.evaluate(x).ineq, d_ineq)
     x = np.asarray(problem.x0, dtype=float)
     hessian0, h = hessian, hessian
     nit = nfev = njev = 0
@@ -660,10 +670,10 @@ def plan(
     from dmc.planner.problem import build_problem
 
     t0 = time.perf_counter()
+    hessian: NDArray | None = None
     if isinstance(warm_start, WarmStart):
-        warm_start, hessian = warm_start.x, warm_start.hessian
-    else:
-        hessian = None
+        given: WarmStart = warm_start
+        warm_start, hessian = np.asarray(given.x, dtype=float), given.hessian
     prob = build_problem(model, scenario, warm_start)
     warm = warm_start is not None and len(prob.x0) == len(warm_start)
     if warm and hessian is not None:

@@ -49,7 +49,9 @@ def clear_reach(prob: Problem) -> None:
     )
 
     def at(q: Array) -> tuple[Array, Array]:
-        return sphere_distances(chains, model, q[None], all_pairs, R_t, p_t, r_g0)
+        D, G = sphere_distances(chains, model, q[None], all_pairs, R_t, p_t, r_g0)
+        assert G is not None  # asked for
+        return D, G
 
     q0 = np.asarray(s.q0_arm, dtype=float)
     # a spinning target is met along its fixture's axis even when that is not required
