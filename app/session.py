@@ -84,6 +84,9 @@ class Session:
         self.plan_ready = threading.Condition()
         self.plans_shown = 0
         self._lock = threading.RLock()
+        # the playback loop's frame and a scrub never interleave: a frame computed before a
+        # pause would otherwise be drawn after the scrub that followed it
+        self._frame_lock = threading.RLock()
         self._debounce = Debouncer(DEBOUNCE_S, self._submit)
         self._quiet = 0  # >0 while the session itself writes input values
         self._last_cursor = 0.0
@@ -540,8 +543,9 @@ class Session:
     def _on_scrub(self, event: Any) -> None:
         if self._quiet:
             return
-        self.t = float(self.ui.time.value)
-        self.scene.show_frame(self.t)
+        with self._frame_lock:
+            self.t = float(self.ui.time.value)
+            self.scene.show_frame(self.t)
         self._update_cursors(force=True)
 
     def _update_cursors(self, force: bool = False) -> None:
@@ -572,17 +576,20 @@ class Session:
             if traj is None or not self.ui.playing.value or self._dragging(now):
                 continue
             speed = float(str(self.ui.speed.value).lstrip("×"))
-            t = self.t + dt * speed
-            if t > traj.t[-1]:
-                t = 0.0 if self.ui.loop.value else float(traj.t[-1])
-            self.t = t
             try:
-                self.scene.show_frame(t)
-                self._quiet += 1
-                try:
-                    self.ui.time.value = round(t, 1)
-                finally:
-                    self._quiet -= 1
+                with self._frame_lock:
+                    if not self.ui.playing.value:  # paused while this frame was due
+                        continue
+                    t = self.t + dt * speed
+                    if t > traj.t[-1]:
+                        t = 0.0 if self.ui.loop.value else float(traj.t[-1])
+                    self.t = t
+                    self.scene.show_frame(t)
+                    self._quiet += 1
+                    try:
+                        self.ui.time.value = round(t, 1)
+                    finally:
+                        self._quiet -= 1
                 self._update_cursors()
             except Exception:  # a closed client mid-frame
                 if self.closed:

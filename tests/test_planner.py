@@ -13,7 +13,7 @@ from dmc import (
     build_problem,
     plan,
 )
-from dmc.kinematics import center_of_mass, link_poses
+from dmc.kinematics import center_of_mass, end_effector_position, link_poses
 from dmc.momentum import base_velocity, dmc_kinematics, momentum_matrices
 from dmc.rollout import rollout_wheel_rates
 from dmc.rotations import log_so3
@@ -311,6 +311,42 @@ def test_a_detour_finds_the_plan_the_straight_route_misses(variant_models):
     assert m.max_base_attitude_deviation_rad < 1e-9
     q, lo, hi = res.trajectory.q_arm, model.q_lower[model.arm], model.q_upper[model.arm]
     assert np.all(q >= lo - 1e-6) and np.all(q <= hi + 1e-6)
+
+
+def test_a_warm_start_that_leads_nowhere_is_continued_through_the_halfway_point(variant_models):
+    """corner_mount, shape-blind C2: from the plan at its own grasp point, the grasp point
+    moved by 1.9 cm crosses a crease past which that plan's kind of motion stops reaching it.
+    The warm start alone finds no plan in the iterations ``plan`` gives it (nor, measured, do
+    the cold starts after it: "no plan" after 5.4 s; with 200 iterations it ends at its
+    iteration limit on a 4.27 m path); ``plan`` first goes through the grasp point halfway
+    from where the previous plan ends, and plans the request from there (converged, 3.82 m):
+    a plan that keeps every constraint."""
+    from dmc import InfeasiblePlanError
+    from dmc.chaser_variants import VARIANTS, variant_scenario
+    from dmc.planner.solve import WARM_MAXITER
+
+    v = next(v for v in VARIANTS if v.name == "corner_mount")
+    model = variant_models[v.name]
+    s = variant_scenario(model, v.q0_deg).with_(case="C2", avoid_collisions=False)
+    first = plan(model, s)
+    moved = s.with_(target=(3.2320334135510493, -0.9215783206207723, 2.2740183710507123))
+    with pytest.raises(InfeasiblePlanError):
+        plan(model, moved, warm_start=first.warm_start, fallback=False, maxiter=WARM_MAXITER)
+    res = plan(model, moved, warm_start=first.warm_start)
+    assert "halfway" in res.report.message
+    m = res.metrics
+    assert m.final_position_error_m < 1e-3 and m.final_velocity_error_mps < 1e-4
+    assert m.max_abs_tau_Nm <= s.tau_max * (1 + 1e-6)
+    assert m.max_base_attitude_deviation_rad < 1e-9
+    q, lo, hi = res.trajectory.q_arm, model.q_lower[model.arm], model.q_upper[model.arm]
+    assert np.all(q >= lo - 1e-6) and np.all(q <= hi + 1e-6)
+    # the end effector at t_f from the joint angles alone: the centre of mass stays where it
+    # started (no momentum), which places the level base
+    tr = res.trajectory
+    q = np.hstack([tr.q_arm, tr.q_rw])[[0, -1]]
+    com = center_of_mass(model, link_poses(model, q))
+    p_ee = end_effector_position(model, q[1], None, com[0] - com[1])
+    assert np.linalg.norm(p_ee - np.asarray(moved.target)) < 1e-3
 
 
 def test_an_infeasible_answer_says_which_starts_were_tried(model):

@@ -658,8 +658,9 @@ def plan(
     new grasp point), or its x alone (SLSQP then starts from the identity).
 
     An infeasibility found by solving is not the last word until the other starts an expert
-    would try have failed too: a warm start that leads nowhere is followed by the case's own
-    initial guess, and that by the other one (the straight joint path, or the joint path of
+    would try have failed too: a warm start that leads nowhere is followed by a continuation
+    from it (``HALFWAY``: through the grasp point halfway from where its motion ends), then
+    by the case's own initial guess, and that by the other one (the straight joint path, or the joint path of
     the flyable C1 plan, which detours around the chaser's body and joint limits; C4 follows
     it exactly with its null-space term), and last by SciPy's own SLSQP from the case's guess
     (``LAST_TRY``: on C2's long runs the two optimizers part ways and each finds plans the
@@ -686,11 +687,17 @@ def plan(
     first: InfeasiblePlanError | None = None
     tried = []
     if warm:
+        leash = min(kw.get("maxiter", WARM_MAXITER), WARM_MAXITER)
         try:  # a warm start is near or nowhere: give it a short leash
-            leash = min(kw.get("maxiter", WARM_MAXITER), WARM_MAXITER)
             return solve(prob, warm_started=True, t_start=t0, **dict(kw, maxiter=leash))
         except InfeasiblePlanError:
             tried.append("the previous plan")
+        half = _halfway_target(prob)
+        if half is not None:
+            res = _through(model, prob, half, t0, dict(kw, maxiter=leash))
+            if res is not None:
+                return res
+            tried.append(HALFWAY)
         prob = build_problem(model, scenario)
     kw["hessian"] = None  # the other starts learn their own curvature
     try:
@@ -735,6 +742,50 @@ START_NAMES = {
     "straight": "the straight joint path",
     "flyable": "the joint path of the flyable C1 plan",
 }
+
+
+#: a warm start that leads nowhere is followed first by a continuation: the grasp point
+#: halfway between where its motion ends and the requested one, planned from it, and the
+#: request planned from that plan (a move can cross a crease past which the previous plan's
+#: kind of motion stops reaching the grasp point: corner_mount's shape-blind C2 after a 2 cm
+#: move answered "no plan" after 5.4 s and all its starts; through the halfway point it
+#: plans in 0.85 s)
+HALFWAY = "the previous plan through the grasp point halfway to it"
+HALFWAY_MIN_M = 2 * POS_TOL  # [m] a warm start that ends nearer than this: no halfway point
+
+
+def _halfway_target(prob: Problem) -> NDArray | None:
+    """The grasp point halfway from where the motion of ``prob``'s x0 (a warm start) ends to
+    the requested one, (3,) [m] (None: it ends within HALFWAY_MIN_M of it)."""
+    miss = np.asarray(prob.evaluate(prob.x0).eq[:3], dtype=float)  # p(t_f) - target
+    if float(np.linalg.norm(miss)) < HALFWAY_MIN_M:
+        return None
+    return np.asarray(prob.scenario.target, dtype=float) + miss / 2
+
+
+def _through(model, prob: Problem, via: NDArray, t0: float, kw: dict) -> PlanResult | None:
+    """The request of ``prob`` planned by continuation from its x0: to the grasp point ``via``
+    (3,) [m] first, then from that plan to the request (None: no plan that way)."""
+    from dmc.planner.problem import build_problem
+
+    s = prob.scenario
+    half = s.with_(target=tuple(float(v) for v in via))
+    try:
+        mid = solve(build_problem(model, half, prob.x0), warm_started=True, t_start=t0, **kw)
+        end = build_problem(model, s, mid.x, reach_hint=prob.q_reach)
+        # the Hessian as plan() would carry it from that start (so the sidecar repeats it)
+        near = float(np.linalg.norm(end.evaluate(end.x0).eq[:3])) <= CARRY_MAX_M
+        res = solve(
+            end, warm_started=True, t_start=t0, **dict(kw, hessian=mid.hessian if near else None)
+        )
+    except InfeasiblePlanError:
+        return None
+    r = res.report
+    note = (
+        f"{r.message.strip()}; through the grasp point halfway from the previous plan's "
+        f"({mid.report.iterations} iterations there)"
+    )
+    return res._replace(report=r._replace(message=note))
 
 
 def _other_start(prob: Problem) -> str | None:
