@@ -317,10 +317,10 @@ def test_a_warm_start_that_leads_nowhere_is_continued_through_the_halfway_point(
     """corner_mount, shape-blind C2: from the plan at its own grasp point, the grasp point
     moved by 1.9 cm crosses a crease past which that plan's kind of motion stops reaching it.
     The warm start alone finds no plan in the iterations ``plan`` gives it (nor, measured, do
-    the cold starts after it: "no plan" after 5.4 s; with 200 iterations it ends at its
-    iteration limit on a 4.27 m path); ``plan`` first goes through the grasp point halfway
-    from where the previous plan ends, and plans the request from there (converged, 3.82 m):
-    a plan that keeps every constraint."""
+    the cold starts: "no plan" after 5.4 s; with 200 iterations it ends at its iteration limit
+    on a 4.27 m path); ``plan`` next goes through the grasp point halfway from where the
+    previous plan ends, and plans the request from there (converged, 3.82 m): a plan that
+    keeps every constraint."""
     from dmc import InfeasiblePlanError
     from dmc.chaser_variants import VARIANTS, variant_scenario
     from dmc.planner.solve import WARM_MAXITER

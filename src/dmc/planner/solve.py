@@ -660,9 +660,10 @@ def plan(
     An infeasibility found by solving is not the last word until the other starts an expert
     would try have failed too: a warm start that leads nowhere is followed by a continuation
     from it (``HALFWAY``: through the grasp point halfway from where its motion ends), then
-    by the case's own initial guess, and that by the other one (the straight joint path, or the joint path of
-    the flyable C1 plan, which detours around the chaser's body and joint limits; C4 follows
-    it exactly with its null-space term), and last by SciPy's own SLSQP from the case's guess
+    by the case's own initial guess, and that by the other one (the straight joint path, or
+    the joint path of the flyable C1 plan, which detours around the chaser's body and joint
+    limits; C4 follows it exactly with its null-space term), and last by SciPy's own SLSQP
+    from the case's guess
     (``LAST_TRY``: on C2's long runs the two optimizers part ways and each finds plans the
     other misses). The error raised is the first start's, saying what else was tried.
     Requests refused before solving (out of reach, inside the body, a case that cannot match
@@ -746,10 +747,11 @@ START_NAMES = {
 
 #: a warm start that leads nowhere is followed first by a continuation: the grasp point
 #: halfway between where its motion ends and the requested one, planned from it, and the
-#: request planned from that plan (a move can cross a crease past which the previous plan's
-#: kind of motion stops reaching the grasp point: corner_mount's shape-blind C2 after a 2 cm
-#: move answered "no plan" after 5.4 s and all its starts; through the halfway point it
-#: plans in 0.85 s)
+#: request planned from that plan. A move can cross a crease past which the previous plan's
+#: kind of motion stops reaching the grasp point, where the cold starts find nothing either:
+#: corner_mount's shape-blind C2 after a 1.9 cm move answered "no plan" after 5.4 s and
+#: every start, and so did its flyable C2 after a 2 cm move; through the halfway point they
+#: plan, in 1.5 s and 1.7 s (4.3 s when tried after the cold starts).
 HALFWAY = "the previous plan through the grasp point halfway to it"
 HALFWAY_MIN_M = 2 * POS_TOL  # [m] a warm start that ends nearer than this: no halfway point
 
