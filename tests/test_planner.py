@@ -318,9 +318,9 @@ def test_a_warm_start_that_leads_nowhere_is_continued_through_the_halfway_point(
     moved by 1.9 cm crosses a crease past which that plan's kind of motion stops reaching it.
     The warm start alone finds no plan in the iterations ``plan`` gives it (nor, measured, do
     the cold starts: "no plan" after 5.4 s; with 200 iterations it ends at its iteration limit
-    on a 4.27 m path); ``plan`` next goes through the grasp point halfway from where the
-    previous plan ends, and plans the request from there (converged, 3.82 m): a plan that
-    keeps every constraint."""
+    on a 4.27 m path); ``plan`` then, before the cold starts, goes through the grasp point
+    halfway from where the previous plan ends, and plans the request from there (converged,
+    3.82 m): a plan that keeps every constraint."""
     from dmc import InfeasiblePlanError
     from dmc.chaser_variants import VARIANTS, variant_scenario
     from dmc.planner.solve import WARM_MAXITER
@@ -343,9 +343,9 @@ def test_a_warm_start_that_leads_nowhere_is_continued_through_the_halfway_point(
     # the end effector at t_f from the joint angles alone: the centre of mass stays where it
     # started (no momentum), which places the level base
     tr = res.trajectory
-    q = np.hstack([tr.q_arm, tr.q_rw])[[0, -1]]
-    com = center_of_mass(model, link_poses(model, q))
-    p_ee = end_effector_position(model, q[1], None, com[0] - com[1])
+    ends = np.hstack([tr.q_arm, tr.q_rw])[[0, -1]]  # (2, n) joint angles at t_0 and t_f
+    com = center_of_mass(model, link_poses(model, ends))
+    p_ee = end_effector_position(model, ends[1], None, com[0] - com[1])
     assert np.linalg.norm(p_ee - np.asarray(moved.target)) < 1e-3
 
 
