@@ -679,8 +679,7 @@ def plan(
     prob = build_problem(model, scenario, warm_start)
     warm = warm_start is not None and len(prob.x0) == len(warm_start)
     if warm and hessian is not None:
-        miss = float(np.linalg.norm(prob.evaluate(prob.x0).eq[:3]))
-        if miss > CARRY_MAX_M:
+        if float(np.linalg.norm(_start_miss(prob))) > CARRY_MAX_M:
             hessian = None  # too far a move for the last run's curvature to guide the first steps
     kw["hessian"] = hessian if warm else None
     if not fallback:
@@ -756,10 +755,16 @@ HALFWAY = "the previous plan through the grasp point halfway to it"
 HALFWAY_MIN_M = 2 * POS_TOL  # [m] a warm start that ends nearer than this: no halfway point
 
 
+def _start_miss(prob: Problem) -> NDArray:
+    """(3,) [m] where the motion of ``prob``'s x0 ends less the grasp point (eq. (5)'s rows,
+    on the optimizer's grid)."""
+    return np.asarray(prob.evaluate(prob.x0).eq[:3], dtype=float)
+
+
 def _halfway_target(prob: Problem) -> NDArray | None:
     """The grasp point halfway from where the motion of ``prob``'s x0 (a warm start) ends to
     the requested one, (3,) [m] (None: it ends within HALFWAY_MIN_M of it)."""
-    miss = np.asarray(prob.evaluate(prob.x0).eq[:3], dtype=float)  # p(t_f) - target
+    miss = _start_miss(prob)
     if float(np.linalg.norm(miss)) < HALFWAY_MIN_M:
         return None
     return np.asarray(prob.scenario.target, dtype=float) + miss / 2
@@ -776,7 +781,7 @@ def _through(model, prob: Problem, via: NDArray, t0: float, kw: dict) -> PlanRes
         mid = solve(build_problem(model, half, prob.x0), warm_started=True, t_start=t0, **kw)
         end = build_problem(model, s, mid.x, reach_hint=prob.q_reach)
         # the Hessian as plan() would carry it from that start (so the sidecar repeats it)
-        near = float(np.linalg.norm(end.evaluate(end.x0).eq[:3])) <= CARRY_MAX_M
+        near = float(np.linalg.norm(_start_miss(end))) <= CARRY_MAX_M
         res = solve(
             end, warm_started=True, t_start=t0, **dict(kw, hessian=mid.hessian if near else None)
         )
