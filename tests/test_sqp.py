@@ -406,6 +406,19 @@ def _stalling_problem():
     return f, g, eq, ineq, [(-1.5, 1.5)] * 2
 
 
+def _count_restorations(monkeypatch, note):
+    """A list that gets ``note()`` each time the SQP starts a feasibility restoration."""
+    restored = []
+    real = sqp._restore
+
+    def counting(*args, **kw):
+        restored.append(note())
+        return real(*args, **kw)
+
+    monkeypatch.setattr(sqp, "_restore", counting)
+    return restored
+
+
 @pytest.mark.parametrize("x0", [(0.05, -0.02), (-1.0, 0.3)])
 def test_a_run_whose_relaxed_qps_stall_restores_feasibility_first(monkeypatch, x0):
     """From these starts the linearization of sin(3 x0) + x1³ = 2.5 with x0 - x1² + 1 >= 0
@@ -415,14 +428,7 @@ def test_a_run_whose_relaxed_qps_stall_restores_feasibility_first(monkeypatch, x
     KKT conditions hold (checked by a linear programme of its own)."""
 
     f, g, eq, ineq, bounds = _stalling_problem()
-    restored = []
-    real = sqp._restore
-
-    def counting(*args, **kw):
-        restored.append(1)
-        return real(*args, **kw)
-
-    monkeypatch.setattr(sqp, "_restore", counting)
+    restored = _count_restorations(monkeypatch, lambda: 1)
     res = sqp.run_sqp(f, g, eq, ineq, np.array(x0), bounds, 200, 1e-10)
     assert restored and res.success
     assert abs(eq[0](res.x)[0]) < 1e-8 and ineq[0](res.x)[0] > -1e-8
@@ -436,20 +442,14 @@ def test_a_callback_that_ends_the_run_during_restoration_gets_its_iterate_back(m
     that iterate is one of the feasibility restoration's, the run returns it (status
     STOPPED), not the point the restoration started from."""
     f, g, eq, ineq, bounds = _stalling_problem()
-    seen = []
-    restored = []
-    real = sqp._restore
-
-    def counting(*args, **kw):
-        restored.append(len(seen))
-        return real(*args, **kw)
+    seen: list = []
+    restored = _count_restorations(monkeypatch, lambda: len(seen))
 
     def stop_in_restoration(x):
         seen.append(np.array(x))
         if restored:
             raise StopIteration
 
-    monkeypatch.setattr(sqp, "_restore", counting)
     x0 = np.array([0.05, -0.02])
     res = sqp.run_sqp(f, g, eq, ineq, x0, bounds, 200, 1e-10, callback=stop_in_restoration)
     assert restored and res.status == sqp.STOPPED

@@ -380,23 +380,19 @@ def _solve_on_grid(
     def fun(x: NDArray) -> float:
         return problem.evaluate(x).objective
 
-    def grad(x: NDArray) -> NDArray:
-        d = problem.evaluate(x, True).d_objective
-        assert d is not None
-        return d
+    def derivative(name: str) -> Callable[[NDArray], NDArray]:
+        """x -> the exact derivative ``name`` of the evaluation at x."""
 
-    def d_eq(x: NDArray) -> NDArray:
-        d = problem.evaluate(x, True).d_eq
-        assert d is not None
-        return d
+        def at(x: NDArray) -> NDArray:
+            d = getattr(problem.evaluate(x, True), name)
+            assert d is not None
+            return d
 
-    def d_ineq(x: NDArray) -> NDArray:
-        d = problem.evaluate(x, True).d_ineq
-        assert d is not None
-        return d
+        return at
 
-    eq = (lambda x: problem.evaluate(x).eq, d_eq)
-    ineq = (lambda x: problem.evaluate(x).ineq, d_ineq)
+    grad = derivative("d_objective")
+    eq = (lambda x: problem.evaluate(x).eq, derivative("d_eq"))
+    ineq = (lambda x: problem.evaluate(x).ineq, derivative("d_ineq"))
     x = np.asarray(problem.x0, dtype=float)
     hessian0, h = hessian, hessian
     nit = nfev = njev = 0
@@ -776,9 +772,9 @@ def _through(model, prob: Problem, via: NDArray, t0: float, kw: dict) -> PlanRes
     from dmc.planner.problem import build_problem
 
     s = prob.scenario
-    half = s.with_(target=tuple(float(v) for v in via))
+    s_via = s.with_(target=tuple(float(v) for v in via))
     try:
-        mid = solve(build_problem(model, half, prob.x0), warm_started=True, t_start=t0, **kw)
+        mid = solve(build_problem(model, s_via, prob.x0), warm_started=True, t_start=t0, **kw)
         end = build_problem(model, s, mid.x, reach_hint=prob.q_reach)
         # the Hessian as plan() would carry it from that start (so the sidecar repeats it)
         near = float(np.linalg.norm(_start_miss(end))) <= CARRY_MAX_M

@@ -351,10 +351,9 @@ def _shortfalls(c: Array, meq: int) -> Array:
 
 
 def _violations(c: Array, meq: int) -> Array:
-    """(m,) how far each row is from holding: |c| for the equalities, max(-c, 0) else."""
-    out = np.maximum(-c, 0.0)
-    out[:meq] = np.abs(c[:meq])
-    return out
+    """(m,) how far each row is from holding: |c| for the equalities, max(-c, 0) else (the
+    shortfalls' size)."""
+    return np.abs(_shortfalls(c, meq))
 
 
 def _relaxed_converged(
