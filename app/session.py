@@ -10,7 +10,8 @@ import json
 import tempfile
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -56,6 +57,28 @@ def _valid(values: dict[str, float]) -> bool:
     return True
 
 
+class QuietWrites:
+    """Whether the session itself is writing input widgets, per thread. viser runs a widget's
+    update callbacks synchronously in the thread that assigns its value, so a callback asks
+    only about its own thread: a user's scrub arriving while the playback loop writes the time
+    slider is not taken for the loop's own write (it was, and was dropped: the scene stayed at
+    the loop's frame)."""
+
+    def __init__(self) -> None:
+        self._local = threading.local()
+
+    def __bool__(self) -> bool:
+        return getattr(self._local, "depth", 0) > 0
+
+    @contextmanager
+    def __call__(self) -> Iterator[None]:
+        self._local.depth = getattr(self._local, "depth", 0) + 1
+        try:
+            yield
+        finally:
+            self._local.depth -= 1
+
+
 class Session:
     """Everything one tab owns. Thread-safe: worker messages arrive on a reader thread."""
 
@@ -88,7 +111,7 @@ class Session:
         # pause would otherwise be drawn after the scrub that followed it
         self._frame_lock = threading.RLock()
         self._debounce = Debouncer(DEBOUNCE_S, self._submit)
-        self._quiet = 0  # >0 while the session itself writes input values
+        self._quiet = QuietWrites()  # true while this thread writes input values itself
         self._last_cursor = 0.0
         self._figs: dict[str, FigureJson]
         self.tour: Tour | None = None
@@ -209,8 +232,7 @@ class Session:
     ) -> None:
         """Put a scenario's values into the widgets without triggering solves (``keys``: only
         those number inputs, as during a drag of the grasp point)."""
-        self._quiet += 1
-        try:
+        with self._quiet():
             for key, v in input_values(s).items():
                 if keys is not None and key not in keys:
                     continue
@@ -224,8 +246,6 @@ class Session:
                 self.ui.spin_axis.value = axis
                 self.ui.match.value = s.match_orientation
                 self.ui.case_help.content = f"<small>{CASE_DESCRIPTIONS[s.case]}</small>"
-        finally:
-            self._quiet -= 1
         self.scene.set_target(np.array(s.target), move_gizmo=move_gizmo)
 
     def apply_scenario(self, s: Scenario, initial_guess: dict | None = None) -> None:
@@ -458,12 +478,9 @@ class Session:
         with self._lock:
             self.result, self.traj, self.stale_reason = msg, traj, None
             self.t = t_show
-        self._quiet += 1
-        try:
+        with self._quiet():
             self.ui.time.max = s.t_f
             self.ui.time.value = round(t_show, 1)
-        finally:
-            self._quiet -= 1
         self.scene.set_target_body(s.target_body)
         self.scene.set_plan(
             traj,
@@ -585,11 +602,8 @@ class Session:
                         t = 0.0 if self.ui.loop.value else float(traj.t[-1])
                     self.t = t
                     self.scene.show_frame(t)
-                    self._quiet += 1
-                    try:
+                    with self._quiet():
                         self.ui.time.value = round(t, 1)
-                    finally:
-                        self._quiet -= 1
                 self._update_cursors()
             except Exception:  # a closed client mid-frame
                 if self.closed:

@@ -214,3 +214,33 @@ def test_dashboard_listens_on_loopback_by_default():
     from app.main import Dashboard
 
     assert inspect.signature(Dashboard).parameters["host"].default == "127.0.0.1"
+
+
+def test_the_sessions_own_writes_are_quiet_only_in_the_thread_that_makes_them():
+    """The playback loop writes the time slider inside ``QuietWrites``; a user's scrub that
+    viser delivers on another thread meanwhile must still be handled (it was dropped, and the
+    scene stayed at the loop's frame)."""
+    import threading
+
+    from app.session import QuietWrites
+
+    quiet = QuietWrites()
+    assert not quiet
+    inside, seen_elsewhere, release = threading.Event(), [], threading.Event()
+
+    def loop():
+        with quiet():
+            with quiet():  # nested writes
+                assert quiet
+            assert quiet
+            inside.set()
+            release.wait(5)
+        assert not quiet
+
+    t = threading.Thread(target=loop)
+    t.start()
+    assert inside.wait(5)
+    seen_elsewhere.append(bool(quiet))  # the scrub's thread, while the loop writes
+    release.set()
+    t.join(5)
+    assert seen_elsewhere == [False] and not quiet

@@ -152,21 +152,21 @@ FIXTURE_EXEMPT = {"link7", "end_effector"}
 
 
 class MeshCheck:
-    """Pinocchio's forward kinematics and coal's distances on the project's STL meshes,
+    """Pinocchio's forward kinematics and coal's distances on the project's STL meshes (or,
+    ``collision``, on a description's own collision elements: a chaser without meshes),
     driven by the exported CSV only (no dmc kinematics or distance code)."""
 
-    def __init__(self, urdf, target_body):
+    def __init__(self, urdf, target_body, collision: bool = False):
         self.pm = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
         self.pd = self.pm.createData()
         self.geom = pin.GeometryModel()
-        pin.buildGeomFromUrdf(
-            self.pm, str(urdf), pin.GeometryType.VISUAL, self.geom, [str(Path(urdf).parent)]
-        )
-        self.links = {}
+        kind = pin.GeometryType.COLLISION if collision else pin.GeometryType.VISUAL
+        pin.buildGeomFromUrdf(self.pm, str(urdf), kind, self.geom, [str(Path(urdf).parent)])
+        self.links: dict[str, list] = {}  # link name -> its geometry objects
         for o in self.geom.geometryObjects:
             name = self.pm.frames[o.parentFrame].name
             if not name.startswith("rw"):
-                self.links[name] = o
+                self.links.setdefault(name, []).append(o)
         self.target = []
         for prim in target_body.primitives:
             m = primitive_trimesh(prim)
@@ -193,13 +193,18 @@ class MeshCheck:
             j = self.pm.joints[self.pm.getJointId(f"rw_joint{k}")]
             x[j.idx_q : j.idx_q + 2] = [np.cos(row[f"rw_q{k}"]), np.sin(row[f"rw_q{k}"])]
         pin.forwardKinematics(self.pm, self.pd, x)
-        tf = {}
-        for name, o in self.links.items():
-            M = self.pd.oMi[o.parentJoint] * o.placement  # placement is in the joint's frame
-            tf[name] = coal.Transform3s(M.rotation, M.translation)
+        placed = {}  # link name -> [(geometry, transform)]
+        for name, objs in self.links.items():
+            placed[name] = []
+            for o in objs:
+                M = self.pd.oMi[o.parentJoint] * o.placement  # placement: in the joint's frame
+                placed[name].append((o.geometry, coal.Transform3s(M.rotation, M.translation)))
         out = {}
         for a, b in self.pairs:
-            out[(a, b)] = self._dist(self.links[a].geometry, tf[a], self.links[b].geometry, tf[b])
+            if a in placed and b in placed:
+                out[(a, b)] = min(
+                    self._dist(g1, t1, g2, t2) for g1, t1 in placed[a] for g2, t2 in placed[b]
+                )
         tq = np.array([row["target_qw"], row["target_qx"], row["target_qy"], row["target_qz"]])
         Rt = pin.Quaternion(tq[0], tq[1], tq[2], tq[3]).toRotationMatrix()
         T = coal.Transform3s(Rt, np.array([row["target_x"], row["target_y"], row["target_z"]]))
@@ -209,8 +214,8 @@ class MeshCheck:
             for part, fixture, bvh in self.target:
                 if fixture and name in FIXTURE_EXEMPT:
                     continue
-                out[(name, f"target/{part}")] = self._dist(
-                    self.links[name].geometry, tf[name], bvh, T
+                out[(name, f"target/{part}")] = min(
+                    self._dist(g, tf, bvh, T) for g, tf in placed[name]
                 )
         return out
 
@@ -230,10 +235,12 @@ def _rows(path):
         return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
 
 
-def outside_min_clearance(path, scenario, every: int = 2):
+def outside_min_clearance(path, scenario, every: int = 2, urdf=None):
+    """(least distance [m], pair, t [s]) over every other row of the exported CSV ``path``:
+    on the project's meshes, or on the collision elements of the description ``urdf``."""
     from dmc.model import DEFAULT_URDF
 
-    check = MeshCheck(DEFAULT_URDF, scenario.target_body)
+    check = MeshCheck(urdf or DEFAULT_URDF, scenario.target_body, collision=urdf is not None)
     best = (np.inf, None, None)
     for row in _rows(path)[::every]:
         for pair, d in check.clearances(row).items():
@@ -451,3 +458,36 @@ def test_screening_prefilter_keeps_every_near_item(model, case, rng):
             wide[:-s] |= near[s:]
         wide[0] = False
         assert np.array_equal(screen_items(prob, x), np.argwhere(wide))
+
+
+def test_a_request_the_other_starts_miss_is_planned_with_a_wider_screen(variant_models, tmp_path):
+    """short_arm_tilted's C2 1.6 cm from its own grasp point: from the case's initial guess and
+    from the flyable C1 plan's path the run wanders into pairs it was not constraining and
+    ends with no plan (measured: "no plan" after 5.0 s and every start, SciPy's SLSQP
+    included); constraining from the start every pair that comes within 10 cm plans it. The
+    plan, checked from the exported CSV alone: coal on the description's own collision
+    elements, placed by Pinocchio, keeps the margin (less 1 mm); the end effector at t_f
+    from the joint angles and the fixed centre of mass; the limits (7), (8)."""
+    from dmc.chaser_variants import VARIANTS, variant_scenario
+    from dmc.export import save_plan
+    from dmc.kinematics import center_of_mass, end_effector_position, link_poses
+    from dmc.planner.solve import WIDE
+
+    v = next(v for v in VARIANTS if v.name == "short_arm_tilted")
+    model = variant_models[v.name]
+    s = variant_scenario(model, v.q0_deg).with_(
+        case="C2", target=(0.506580290658964, -1.2969941201401343, 2.1681695266622785)
+    )
+    res = plan(model, s)
+    assert f"by {WIDE} (none found from the case's initial guess" in res.report.message
+    csv_path = save_plan(tmp_path / "wide.csv", res)
+    d, pair, t = outside_min_clearance(csv_path, s, urdf=model.urdf_path)
+    assert d >= s.clearance - 1e-3, (d, pair, t)
+    tr = res.trajectory
+    ends = np.hstack([tr.q_arm, tr.q_rw])[[0, -1]]  # (2, n) joint angles at t_0 and t_f
+    com = center_of_mass(model, link_poses(model, ends))
+    p_ee = end_effector_position(model, ends[1], None, com[0] - com[1])
+    assert np.linalg.norm(p_ee - np.asarray(s.target)) < 1e-3
+    lo, hi = model.q_lower[model.arm], model.q_upper[model.arm]
+    assert np.all(tr.q_arm >= lo - 1e-6) and np.all(tr.q_arm <= hi + 1e-6)
+    assert np.abs(tr.tau_rw).max() <= s.tau_max * (1 + 1e-6)

@@ -356,6 +356,7 @@ def test_an_infeasible_answer_says_which_starts_were_tried(model):
     with pytest.raises(
         InfeasiblePlanError,
         match="starts tried: the case's initial guess, the joint path of the flyable C1 plan, "
+        "the case's initial guess with the clearance screened 10 cm wide, "
         "SciPy's SLSQP from the case's initial guess",
     ):
         plan(model, s)

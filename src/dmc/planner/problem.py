@@ -60,7 +60,7 @@ from dmc.planner.guess import check_reachable
 from dmc.planner.profiles import RateBasis
 from dmc.planner.refusals import check_grasp_point, check_start_clearance
 from dmc.planner.scenario import Scenario, check_scenario
-from dmc.planner.screening import screen_items, screen_limits
+from dmc.planner.screening import SCREEN_M, screen_items, screen_limits
 from dmc.planner.starts import (
     SIDE_MARGIN,
     check_clear_grasp,
@@ -146,6 +146,8 @@ class Problem:
         frozen: C1 only: arm joints held still (their rate profiles are bounded to 0).
         limit_rows: which joint-limit and speed rows SLSQP sees (None: all); the others are
             far from their limits along the motion (``screen_limits``) and checked after.
+        screen_m: [m] a (sample, pair) is constrained when it comes this close beyond the
+            clearance along the motion screened (``dmc.planner.screening``).
         eq_bias: added to the equality rows SLSQP sees (C2-C4; None: nothing): the converged
             motion's final-state rows minus the optimizer grid's, at the last solution (a
             defect correction: ``solve`` sets it when only the final state misses in the
@@ -172,6 +174,7 @@ class Problem:
     frozen: tuple[int, ...] = ()
     limit_rows: Array | None = None
     eq_bias: Array | None = None
+    screen_m: float = SCREEN_M
     _memo: dict = field(default_factory=dict, repr=False)  # last evaluations, by x
     _basis_memo: dict = field(default_factory=dict, repr=False)  # basis matrices, by grid
 
@@ -833,6 +836,7 @@ def build_problem(
     reach_hint: Array | None = None,
     start: str = "auto",
     opt_steps: int | None = None,
+    screen_m: float = SCREEN_M,
 ) -> Problem:
     """Validate the scenario, check the target is reachable, and set up the problem.
 
@@ -848,6 +852,8 @@ def build_problem(
             configuration) or "flyable" (the joint path of the C1 plan; C1 itself: straight).
         opt_steps: C2-C4: RK4 steps of the optimizer's grid (default: one per output
             interval, at most MAX_OPT_STEPS; the solve asks for more when they were too few).
+        screen_m: [m] the clearance is constrained for the (sample, pair) items that come
+            within this of it along the start's motion (``Problem.screen_m``).
     Raises:
         InputError: a field of the scenario is invalid.
         InfeasiblePlanError: the target is out of reach (constraint "reach"), or the grasp point
@@ -902,7 +908,7 @@ def build_problem(
     chains = collision_model(model, s.target_body, chains=True)
     prob = Problem(
         model, s, s.case, basis, t, t_opt, pivots, np.zeros(0), reach.q_arm, r_g0, cm, chains,
-        motion.R_f, motion.p_f, motion,
+        motion.R_f, motion.p_f, motion, screen_m=float(screen_m),
     )  # fmt: skip
     prob.frozen = tuple(frozen) if s.case == "C1" else ()
     warm = (

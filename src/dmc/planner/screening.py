@@ -16,7 +16,8 @@ if TYPE_CHECKING:
 
 Array = NDArray
 #: [m] a (sample, pair) joins the clearance constraints when it comes this close (beyond the
-#: clearance) along the starting motion; the solve adds any that come close later.
+#: clearance) along the starting motion (``Problem.screen_m``); the solve adds any that come
+#: close later.
 SCREEN_M = 0.06
 SCREEN_SAMPLES = 3
 LIMIT_SCREEN_RAD = 0.35  # [rad] joint-limit rows are constrained within this of the limit
@@ -43,11 +44,12 @@ def screen_limits(prob: Problem, limits: Array, keep: Array | None = None) -> Ar
 
 
 def screen_items(prob: Problem, x: Array, keep: Array | None = None) -> Array:
-    """(sample, chain pair) items to constrain: those within clearance + SCREEN_M along the
-    motion of x on the optimizer grid, widened by SCREEN_SAMPLES samples either side (the
-    motion changes while it is optimized), t = 0 excepted; joined with ``keep``."""
+    """(sample, chain pair) items to constrain: those within clearance + ``prob.screen_m``
+    (SCREEN_M unless the problem was built with another) along the motion of x on the
+    optimizer grid, widened by SCREEN_SAMPLES samples either side (the motion changes while
+    it is optimized), t = 0 excepted; joined with ``keep``."""
     t, q = prob.t_opt, prob.q_opt(x)
-    thr = prob.scenario.clearance + SCREEN_M
+    thr = prob.scenario.clearance + prob.screen_m
     # a sphere stands out of the capsule it covers by at most CHAIN_INFLATION, so its distance
     # is below thr only where the capsule's exact one is below thr + CHAIN_INFLATION: the
     # cheaper exact model picks the (sample, pair) items worth a sphere distance

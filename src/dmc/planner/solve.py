@@ -316,15 +316,17 @@ def solve(
                 f"{err:.2g} rad)"
             )
             again = build_problem(
-                prob.model, prob.scenario, x, reach_hint=prob.q_reach, opt_steps=finer
-            )
+                prob.model, prob.scenario, x, reach_hint=prob.q_reach, opt_steps=finer,
+                screen_m=prob.screen_m,
+            )  # fmt: skip
             hessian = exc.hessian  # the variables are the same
             if _sampled_violation(again.evaluate(x)) > UNCONVERGED:
                 # x's motion on the finer grid is another one (it went past a configuration
                 # where eq. (3) is singular): start where this solve started
                 again = build_problem(
-                    prob.model, prob.scenario, prob.x0, reach_hint=prob.q_reach, opt_steps=finer
-                )
+                    prob.model, prob.scenario, prob.x0, reach_hint=prob.q_reach, opt_steps=finer,
+                    screen_m=prob.screen_m,
+                )  # fmt: skip
                 hessian = None
             prob, warm_started = again, True
             continue
@@ -658,13 +660,14 @@ def plan(
     from it (``HALFWAY``: through the grasp point halfway from where its motion ends), then
     by the case's own initial guess, and that by the other one (the straight joint path, or
     the joint path of the flyable C1 plan, which detours around the chaser's body and joint
-    limits; C4 follows it exactly with its null-space term), and last by SciPy's own SLSQP
-    from the case's guess
-    (``LAST_TRY``: on C2's long runs the two optimizers part ways and each finds plans the
-    other misses). The error raised is the first start's, saying what else was tried.
-    Requests refused before solving (out of reach, inside the body, a case that cannot match
-    the orientation) are refused at once. ``fallback=False`` (a live preview) solves once,
-    from the warm start if there is one, with no second tries."""
+    limits; C4 follows it exactly with its null-space term), then by the case's guess again
+    with the clearance constrained from the start over a wider screen (``WIDE``), and last
+    by SciPy's own SLSQP from the case's guess (``LAST_TRY``: on C2's long runs the two
+    optimizers part ways and each finds plans the other misses). The error raised is the
+    first start's, saying what else was tried. Requests refused before solving (out of
+    reach, inside the body, a case that cannot match the orientation) are refused at once.
+    ``fallback=False`` (a live preview) solves once, from the warm start if there is one,
+    with no second tries."""
     from dmc.planner.problem import build_problem
 
     t0 = time.perf_counter()
@@ -707,6 +710,19 @@ def plan(
             return solve(build_problem(model, scenario, start=other), t_start=t0, **kw)
         except InfeasiblePlanError:
             tried.append(START_NAMES[other])
+    if first.report is not None and scenario.avoid_collisions:
+        # the clearance constrained from the start wherever the start's motion comes within
+        # SCREEN_WIDE_M: a run that wanders into pairs it was not constraining goes far
+        # before the dense check adds them
+        wide = build_problem(
+            model, scenario, prob.x0, reach_hint=prob.q_reach, screen_m=SCREEN_WIDE_M
+        )
+        try:
+            res = solve(wide, t_start=t0, **kw)
+        except InfeasiblePlanError:
+            tried.append(WIDE)
+        else:
+            return _noted(res, WIDE, tried)
     if first.report is not None:
         # the two optimizers part ways on C2's long runs, and each finds plans the other
         # misses (measured: of 7 grasp points near the paper's, 3 planned by the SQP, 4 by
@@ -718,10 +734,7 @@ def plan(
         except InfeasiblePlanError:
             tried.append(LAST_TRY)
         else:
-            r = res.report
-            starts = ", ".join(tried)
-            note = f"{r.message.strip()}; by {LAST_TRY} (the SQP found none from {starts})"
-            return res._replace(report=r._replace(message=note))
+            return _noted(res, LAST_TRY, tried)
     raise InfeasiblePlanError(
         first.constraint,
         first.violation,
@@ -731,9 +744,24 @@ def plan(
     )
 
 
+def _noted(res: PlanResult, how: str, tried: list[str]) -> PlanResult:
+    """``res`` with its report saying it was found ``how``, after the starts ``tried``."""
+    r = res.report
+    note = f"{r.message.strip()}; by {how} (none found from {', '.join(tried)})"
+    return res._replace(report=r._replace(message=note))
+
+
 OPTIMIZERS = ("sqp", "scipy-slsqp")
 #: the last try before "no plan": SciPy's SLSQP from the case's initial guess
 LAST_TRY = "SciPy's SLSQP from the case's initial guess"
+#: [m] the try before LAST_TRY: the case's own start with every (sample, pair) constrained
+#: from the start where its motion comes within this beyond the clearance (SCREEN_M
+#: otherwise). Measured on C2 at 88 grasp points within 2 cm of the four chasers' own (two
+#: draws of 11 each): 6 "no plan" after every other start; 3 of them plan this way
+#: (short_arm_tilted's two in 0.7 and 1.0 s of this try, where "no plan" took 22 and 5 s), 2
+#: with 15 cm
+SCREEN_WIDE_M = 0.10
+WIDE = f"the case's initial guess with the clearance screened {SCREEN_WIDE_M * 100:g} cm wide"
 START_NAMES = {
     "straight": "the straight joint path",
     "flyable": "the joint path of the flyable C1 plan",
