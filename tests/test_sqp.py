@@ -245,6 +245,30 @@ def test_floor_curvature_raises_only_the_flat_directions():
                                rtol=1e-6)  # fmt: skip
 
 
+def test_a_last_hessian_a_rounding_error_short_of_positive_definite_is_handed_on():
+    """A run's last B whose smallest eigenvalue is a rounding error below zero (as C2's ends:
+    -2.9e-10 next to 1.7e6) is handed on with that eigenvalue raised to PACK_FLOOR of the
+    largest; the rest of its spectrum and its eigenvectors are kept (an independent
+    eigendecomposition of the unpacked factor), and the next run can start from it."""
+    rng = np.random.default_rng(5)
+    Q, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    lam = np.array([-2.9e-10, 3e-4, 0.7, 20.0, 4e3, 1.7e6])
+    B = (Q * lam) @ Q.T
+    with pytest.raises(np.linalg.LinAlgError):
+        np.linalg.cholesky(B)
+    h = sqp._packed(B)
+    assert h is not None and sqp.usable_hessian(h, 6)
+    L, D = sqp.unpack_ldl(h, 6)
+    F = (L * D) @ L.T
+    w = np.linalg.eigvalsh(F)
+    np.testing.assert_allclose(w[1:], lam[1:], rtol=1e-6)
+    assert 0.5 * sqp.PACK_FLOOR * lam[-1] < w[0] < 2 * sqp.PACK_FLOOR * lam[-1]
+    np.testing.assert_allclose(F @ Q[:, 3], 20.0 * Q[:, 3], rtol=1e-6, atol=1e-6)
+    assert sqp.floor_curvature(h, 6) is not None
+    # a B with no positive curvature at all is not handed on
+    assert sqp._packed(-np.eye(3)) is None
+
+
 def test_a_factor_too_ill_conditioned_to_floor_starts_from_the_identity():
     """A carried factor whose curvatures span ~600 decades (as a run that failed far from
     feasibility can leave) is positive definite as stored, but not once multiplied out: the

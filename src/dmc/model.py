@@ -14,7 +14,7 @@ from __future__ import annotations
 import hashlib
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -122,12 +122,12 @@ class ChaserModel:
         """Slice of the wheel joints in q (φ_r)."""
         return slice(len(ARM_JOINTS), self.n)
 
-    @property
+    @cached_property
     def total_mass(self) -> float:
         """w [kg], the total mass of the chaser."""
         return float(self.mass.sum())
 
-    @property
+    @cached_property
     def ee_body(self) -> int:
         """Body index of ``end_effector`` (origin = grasp point r_h)."""
         return self.body_names.index(EE_LINK)
@@ -139,21 +139,22 @@ class ChaserModel:
         except ValueError:
             raise ModelError(f"no link {name!r}; links are {list(self.body_names)}") from None
 
-    @property
+    @cached_property
     def arm_bodies(self) -> tuple[int, ...]:
         """Body indices of ``link1`` ... ``link7`` (the bodies below arm_joint1 ... 7)."""
         return tuple(int(np.flatnonzero(self.q_index == k)[0]) for k in range(7))
 
-    @property
+    @cached_property
     def wheel_bodies(self) -> tuple[int, ...]:
         """Body indices of ``rw1`` ... ``rw3``."""
         return tuple(int(np.flatnonzero(self.q_index == k)[0]) for k in range(7, 10))
 
-    @property
+    @cached_property
     def wheel_spin_inertia(self) -> NDArray[np.floating]:
-        """(3,) [kg m^2] inertia of each wheel about its own spin axis."""
-        out = [self.axis[b] @ self.inertia[b] @ self.axis[b] for b in self.wheel_bodies]
-        return np.array(out)
+        """(3,) [kg m^2] inertia of each wheel about its own spin axis (read-only)."""
+        out = np.array([self.axis[b] @ self.inertia[b] @ self.axis[b] for b in self.wheel_bodies])
+        out.setflags(write=False)
+        return out
 
     # -- construction ------------------------------------------------------------------------
     @classmethod

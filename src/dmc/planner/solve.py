@@ -182,8 +182,9 @@ class PlanResult(NamedTuple):
         it: a warm-started plan is repeated exactly only from the same x0 and hessian0 (the
         sidecar keeps both).
         hessian: SLSQP's quasi-Newton Hessian of the Lagrangian at x, as its packed LDLᵀ
-            factor (``dmc.planner.sqp``; None if it was not positive definite in floating
-            point): with x, the start of the next solve (:attr:`warm_start`).
+            factor (``dmc.planner.sqp``; eigenvalues a rounding error short of positive
+            raised to ``PACK_FLOOR`` of the largest; None if it had no positive curvature,
+            or from SciPy's SLSQP): with x, the start of the next solve (:attr:`warm_start`).
         hessian0: the factor the solver started from (None: the identity).
     """
 

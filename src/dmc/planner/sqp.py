@@ -102,6 +102,14 @@ RESTORE_DAMPING, RESTORE_DAMPING_MIN, RESTORE_DAMPING_MAX = 1e-3, 1e-9, 1e8
 WORKING_ROWS = 100
 STOPPED = -1  # the status of a run the callback ended (SLSQP's mode between iterations)
 MAX_CONDITION = 1e5  # a carried B's eigenvalues are raised to at least its largest / this
+#: A run's last B is handed on (``SqpResult.hessian``) as its Cholesky factor. C2's B can end
+#: with its smallest eigenvalues a rounding error below zero (seen: -2.9e-10 next to 1.7e6),
+#: and was then not handed on at all: 4 of 22 C2 plans on the four chasers (their own grasp
+#: points and 5 within 2 cm), whose warm re-solves started from the identity (the package's,
+#: 2 cm moves: 20-41 iterations, 0.13-0.23 s; handed on with its eigenvalues raised to this
+#: fraction of its largest: 3-9 iterations, 0.04-0.07 s). The next run floors them far higher
+#: anyway (``floor_curvature``).
+PACK_FLOOR = 1e-12
 
 
 def run_sqp(
@@ -373,11 +381,16 @@ def _start_matrix(hessian: Array | None, n: int) -> Array:
 
 
 def _packed(B: Array) -> Array | None:
-    """SLSQP's packed LDLᵀ factor of B (None if B is not positive definite in floating
-    point)."""
+    """SLSQP's packed LDLᵀ factor of B; if B is not positive definite in floating point, of B
+    with its eigenvalues raised to PACK_FLOOR of its largest (None if even that is not)."""
     c = _cholesky(B)
     if c is None:
-        return None
+        w, V = np.linalg.eigh(0.5 * (B + B.T))
+        if not np.all(np.isfinite(w)) or w[-1] <= 0.0:
+            return None
+        c = _cholesky((V * np.maximum(w, w[-1] * PACK_FLOOR)) @ V.T)
+        if c is None:
+            return None
     d = np.diag(c)
     return pack_ldl(c / d, d**2)
 

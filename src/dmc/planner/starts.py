@@ -48,10 +48,17 @@ def clear_reach(prob: Problem) -> None:
         [np.zeros(prob.chains.n_pairs, np.int64), np.arange(prob.chains.n_pairs)]
     )
 
+    last: dict[bytes, tuple[Array, Array]] = {}
+
     def at(q: Array) -> tuple[Array, Array]:
-        D, G = sphere_distances(chains, model, q[None], all_pairs, R_t, p_t, r_g0)
-        assert G is not None  # asked for
-        return D, G
+        # SLSQP asks for the values and then the Jacobian at the same q: computed once
+        key = np.asarray(q, dtype=float).tobytes()
+        if key not in last:
+            D, G = sphere_distances(chains, model, q[None], all_pairs, R_t, p_t, r_g0)
+            assert G is not None  # asked for
+            last.clear()
+            last[key] = (D, G)
+        return last[key]
 
     q0 = np.asarray(s.q0_arm, dtype=float)
     # a spinning target is met along its fixture's axis even when that is not required
