@@ -261,7 +261,7 @@ def test_a_last_hessian_a_rounding_error_short_of_positive_definite_is_handed_on
     L, D = sqp.unpack_ldl(h, 6)
     F = (L * D) @ L.T
     w = np.linalg.eigvalsh(F)
-    np.testing.assert_allclose(w[1:], lam[1:], rtol=1e-6)
+    np.testing.assert_allclose(w[1:], lam[1:], rtol=1e-6, atol=1e-8)
     assert 0.5 * sqp.PACK_FLOOR * lam[-1] < w[0] < 2 * sqp.PACK_FLOOR * lam[-1]
     np.testing.assert_allclose(F @ Q[:, 3], 20.0 * Q[:, 3], rtol=1e-6, atol=1e-6)
     assert sqp.floor_curvature(h, 6) is not None

@@ -384,13 +384,21 @@ def _packed(B: Array) -> Array | None:
     """SLSQP's packed LDLᵀ factor of B; if B is not positive definite in floating point, of B
     with its eigenvalues raised to PACK_FLOOR of its largest (None if even that is not)."""
     c = _cholesky(B)
+    if c is not None:
+        d = np.diag(c)
+        return pack_ldl(c / d, d**2)
+    w, V = np.linalg.eigh(0.5 * (B + B.T))
+    if not np.all(np.isfinite(w)) or w[-1] <= 0.0:
+        return None
+    return _packed_floored(w, V, float(w[-1]) * PACK_FLOOR)
+
+
+def _packed_floored(w: Array, V: Array, floor: float) -> Array | None:
+    """The packed factor of V diag(max(w, floor)) Vᵀ (eigenvalues w (n,), eigenvectors V
+    (n, n)); None if that is not positive definite in floating point."""
+    c = _cholesky((V * np.maximum(w, floor)) @ V.T)
     if c is None:
-        w, V = np.linalg.eigh(0.5 * (B + B.T))
-        if not np.all(np.isfinite(w)) or w[-1] <= 0.0:
-            return None
-        c = _cholesky((V * np.maximum(w, w[-1] * PACK_FLOOR)) @ V.T)
-        if c is None:
-            return None
+        return None
     d = np.diag(c)
     return pack_ldl(c / d, d**2)
 
@@ -559,11 +567,7 @@ def floor_curvature(
     w, V = np.linalg.eigh((L * D) @ L.T)
     if _cholesky((V * np.maximum(w, floor)) @ V.T) is None:
         return None
-    c = _cholesky((V * np.maximum(w, max(floor, float(w[-1]) / max_condition))) @ V.T)
-    if c is None:
-        return None
-    d = np.diag(c)
-    return pack_ldl(c / d, d**2)
+    return _packed_floored(w, V, max(floor, float(w[-1]) / max_condition))
 
 
 def _cholesky(B: Array) -> Array | None:
