@@ -65,6 +65,16 @@ def random_arm(rng: np.random.Generator, model, n: int | None = None) -> np.ndar
     return rng.uniform(lo, hi, size=shape)
 
 
+def end_effector_at_t_f(model, traj) -> np.ndarray:
+    """(3,) [m] where a plan's end effector is at t_f, from its joint angles alone: with no
+    momentum the centre of mass stays where it started, which places the (level) base."""
+    from dmc.kinematics import center_of_mass, end_effector_position, link_poses
+
+    ends = np.hstack([traj.q_arm, traj.q_rw])[[0, -1]]  # (2, n) joint angles at t_0 and t_f
+    com = center_of_mass(model, link_poses(model, ends))
+    return end_effector_position(model, ends[1], None, com[0] - com[1])
+
+
 def wait_until(cond, timeout: float = 60.0, what: str = "") -> None:
     """Poll ``cond()`` every 0.1 s until it is true, or fail naming ``what``."""
     end = time.monotonic() + timeout

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from conftest import end_effector_at_t_f
 from dmc import PAPER_SCENARIO, InfeasiblePlanError, plan
 from dmc._distance_kernels import seg_box_sd, seg_seg_sq
 from dmc.collision import (
@@ -470,7 +471,6 @@ def test_a_request_the_other_starts_miss_is_planned_with_a_wider_screen(variant_
     from the joint angles and the fixed centre of mass; the limits (7), (8)."""
     from dmc.chaser_variants import VARIANTS, variant_scenario
     from dmc.export import save_plan
-    from dmc.kinematics import center_of_mass, end_effector_position, link_poses
     from dmc.planner.solve import WIDE
 
     v = next(v for v in VARIANTS if v.name == "short_arm_tilted")
@@ -484,10 +484,7 @@ def test_a_request_the_other_starts_miss_is_planned_with_a_wider_screen(variant_
     d, pair, t = outside_min_clearance(csv_path, s, urdf=model.urdf_path)
     assert d >= s.clearance - 1e-3, (d, pair, t)
     tr = res.trajectory
-    ends = np.hstack([tr.q_arm, tr.q_rw])[[0, -1]]  # (2, n) joint angles at t_0 and t_f
-    com = center_of_mass(model, link_poses(model, ends))
-    p_ee = end_effector_position(model, ends[1], None, com[0] - com[1])
-    assert np.linalg.norm(p_ee - np.asarray(s.target)) < 1e-3
+    assert np.linalg.norm(end_effector_at_t_f(model, tr) - np.asarray(s.target)) < 1e-3
     lo, hi = model.q_lower[model.arm], model.q_upper[model.arm]
     assert np.all(tr.q_arm >= lo - 1e-6) and np.all(tr.q_arm <= hi + 1e-6)
     assert np.abs(tr.tau_rw).max() <= s.tau_max * (1 + 1e-6)

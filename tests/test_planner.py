@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from conftest import end_effector_at_t_f
 from dmc import (
     PAPER_SCENARIO,
     InfeasiblePlanError,
@@ -13,7 +14,7 @@ from dmc import (
     build_problem,
     plan,
 )
-from dmc.kinematics import center_of_mass, end_effector_position, link_poses
+from dmc.kinematics import center_of_mass, link_poses
 from dmc.momentum import base_velocity, dmc_kinematics, momentum_matrices
 from dmc.rollout import rollout_wheel_rates
 from dmc.rotations import log_so3
@@ -340,12 +341,7 @@ def test_a_warm_start_that_leads_nowhere_is_continued_through_the_halfway_point(
     assert m.max_base_attitude_deviation_rad < 1e-9
     q, lo, hi = res.trajectory.q_arm, model.q_lower[model.arm], model.q_upper[model.arm]
     assert np.all(q >= lo - 1e-6) and np.all(q <= hi + 1e-6)
-    # the end effector at t_f from the joint angles alone: the centre of mass stays where it
-    # started (no momentum), which places the level base
-    tr = res.trajectory
-    ends = np.hstack([tr.q_arm, tr.q_rw])[[0, -1]]  # (2, n) joint angles at t_0 and t_f
-    com = center_of_mass(model, link_poses(model, ends))
-    p_ee = end_effector_position(model, ends[1], None, com[0] - com[1])
+    p_ee = end_effector_at_t_f(model, res.trajectory)
     assert np.linalg.norm(p_ee - np.asarray(moved.target)) < 1e-3
 
 

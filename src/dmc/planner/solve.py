@@ -48,7 +48,7 @@ from dmc.errors import CancelledError, InfeasiblePlanError
 from dmc.metrics import Metrics, plan_metrics
 from dmc.planner.problem import Evaluation, Problem
 from dmc.planner.scenario import Scenario
-from dmc.planner.screening import limit_thresholds, screen_items, screen_limits
+from dmc.planner.screening import SCREEN_M, limit_thresholds, screen_items, screen_limits
 from dmc.planner.sqp import run_scipy_slsqp, run_sqp
 from dmc.trajectory import Trajectory
 
@@ -711,31 +711,29 @@ def plan(
             return solve(build_problem(model, scenario, start=other), t_start=t0, **kw)
         except InfeasiblePlanError:
             tried.append(START_NAMES[other])
-    if first.report is not None and scenario.avoid_collisions:
-        # the clearance constrained from the start wherever the start's motion comes within
-        # SCREEN_WIDE_M: a run that wanders into pairs it was not constraining goes far
-        # before the dense check adds them
-        wide = build_problem(
-            model, scenario, prob.x0, reach_hint=prob.q_reach, screen_m=SCREEN_WIDE_M
-        )
-        try:
-            res = solve(wide, t_start=t0, **kw)
-        except InfeasiblePlanError:
-            tried.append(WIDE)
-        else:
-            return _noted(res, WIDE, tried)
     if first.report is not None:
-        # the two optimizers part ways on C2's long runs, and each finds plans the other
-        # misses (measured: of 7 grasp points near the paper's, 3 planned by the SQP, 4 by
-        # SciPy's SLSQP, one of them only by it)
-        # the case's own start again: its x0 and reaching configuration, not searched anew
-        again = build_problem(model, scenario, prob.x0, reach_hint=prob.q_reach)
-        try:
-            res = solve(again, t_start=t0, optimizer="scipy-slsqp", **kw)
-        except InfeasiblePlanError:
-            tried.append(LAST_TRY)
-        else:
-            return _noted(res, LAST_TRY, tried)
+        # the case's own start again (its x0 and reaching configuration, not searched anew):
+        # - WIDE: the clearance constrained from the start wherever the start's motion comes
+        #   within SCREEN_WIDE_M (a run that wanders into pairs it was not constraining goes
+        #   far before the dense check adds them);
+        # - LAST_TRY: the two optimizers part ways on C2's long runs, and each finds plans the
+        #   other misses (measured: of 7 grasp points near the paper's, 3 planned by the SQP,
+        #   4 by SciPy's SLSQP, one of them only by it)
+        for how, screen_m, optimizer in (
+            (WIDE, SCREEN_WIDE_M, "sqp"),
+            (LAST_TRY, SCREEN_M, "scipy-slsqp"),
+        ):
+            if screen_m != SCREEN_M and not scenario.avoid_collisions:
+                continue  # nothing to screen
+            again = build_problem(
+                model, scenario, prob.x0, reach_hint=prob.q_reach, screen_m=screen_m
+            )
+            try:
+                res = solve(again, t_start=t0, optimizer=optimizer, **kw)
+            except InfeasiblePlanError:
+                tried.append(how)
+            else:
+                return _noted(res, f"by {how} (none found from {', '.join(tried)})")
     raise InfeasiblePlanError(
         first.constraint,
         first.violation,
@@ -745,11 +743,10 @@ def plan(
     )
 
 
-def _noted(res: PlanResult, how: str, tried: list[str]) -> PlanResult:
-    """``res`` with its report saying it was found ``how``, after the starts ``tried``."""
+def _noted(res: PlanResult, note: str) -> PlanResult:
+    """``res`` with ``note`` (how it was found) after its report's message."""
     r = res.report
-    note = f"{r.message.strip()}; by {how} (none found from {', '.join(tried)})"
-    return res._replace(report=r._replace(message=note))
+    return res._replace(report=r._replace(message=f"{r.message.strip()}; {note}"))
 
 
 OPTIMIZERS = ("sqp", "scipy-slsqp")
@@ -812,12 +809,11 @@ def _through(model, prob: Problem, via: NDArray, t0: float, kw: dict) -> PlanRes
         )
     except InfeasiblePlanError:
         return None
-    r = res.report
-    note = (
-        f"{r.message.strip()}; through the grasp point halfway from the previous plan's "
-        f"({mid.report.iterations} iterations there)"
+    return _noted(
+        res,
+        f"through the grasp point halfway from the previous plan's "
+        f"({mid.report.iterations} iterations there)",
     )
-    return res._replace(report=r._replace(message=note))
 
 
 def _other_start(prob: Problem) -> str | None:
