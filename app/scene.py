@@ -7,6 +7,7 @@ from the library's forward kinematics (``dmc.kinematics.link_poses``).
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 import trimesh
@@ -95,6 +96,12 @@ class ChaserScene:
     def __init__(self, client: viser.ClientHandle, model: ChaserModel) -> None:
         self.client = client
         self.model = model
+        # a frame (its poses and tints) is drawn by one thread at a time: the playback loop,
+        # a scrub and a new plan's first frame each draw one, and the tint cache (``_tint``)
+        # must stay what the links show (else a link keeps a stale colour: a frame of the old
+        # plan's clearances and one of the new plan's interleaved, the cache said "contact"
+        # and link 4 stayed amber)
+        self._frame_lock = threading.RLock()
         sc = client.scene
         sc.set_up_direction("+z")
         shapes = {b: _mesh(model, b) for b in range(model.nb)}
@@ -202,6 +209,18 @@ class ChaserScene:
             body_clearance: least distance [m] of each body at each sample; links are tinted
                 amber inside ``margin`` [m] and red on contact during playback.
         """
+        with self._frame_lock:
+            self._set_plan(traj, ghost, v_final, body_clearance, margin, t)
+
+    def _set_plan(
+        self,
+        traj: Trajectory,
+        ghost: Trajectory | None,
+        v_final: np.ndarray,
+        body_clearance: dict[str, list[float]] | None,
+        margin: float,
+        t: float,
+    ) -> None:
         self.traj, self.ghost_traj = traj, ghost
         self._body_clearance = {k: np.asarray(v) for k, v in (body_clearance or {}).items()}
         self._margin = margin
@@ -293,6 +312,10 @@ class ChaserScene:
 
     def show_frame(self, t: float) -> None:
         """Move every body to its planned pose at time t [s] (and the ghost if shown)."""
+        with self._frame_lock:
+            self._show_frame(t)
+
+    def _show_frame(self, t: float) -> None:
         if self.traj is None:
             return
         self._t = t

@@ -275,16 +275,18 @@ def test_plans_pass_an_outside_mesh_check(paper_plans, model, tmp_path):
 def test_a_live_preview_stops_early_and_still_passes_the_outside_checks(
     model, paper_plans, tmp_path
 ):
-    """The dashboard's live re-planning (``until_feasible``): a warm start a few mm away stops
-    at the first iterate that keeps every constraint, before the full re-solve would, and what
-    it returns is flyable: eqs. (5)-(8) from its trajectory, the meshes apart by the margin."""
+    """The dashboard's live re-planning (``until_feasible``): a warm start a few mm away (the
+    last plan's x and Hessian factor, as the dashboard's worker passes them) stops at the first
+    iterate that keeps every constraint, before the full re-solve would, and what it returns
+    is flyable: eqs. (5)-(8) from its trajectory, the meshes apart by the margin."""
     from dmc.export import save_plan
     from dmc.planner.solve import PREVIEW_MESSAGE
 
     base = paper_plans["C2"]
     s = base.scenario.with_(target=(1.803, -1.798, 1.698))
-    full = plan(model, s, warm_start=base.x, fallback=False)
-    prev = plan(model, s, warm_start=base.x, fallback=False, maxiter=10, until_feasible=True)
+    warm = base.warm_start
+    full = plan(model, s, warm_start=warm, fallback=False)
+    prev = plan(model, s, warm_start=warm, fallback=False, maxiter=10, until_feasible=True)
     assert prev.report.message == PREVIEW_MESSAGE
     assert prev.report.iterations < full.report.iterations
     tr = prev.trajectory

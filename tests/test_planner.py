@@ -285,21 +285,22 @@ def test_bad_inputs_name_the_field(model, changes, field, text):
 
 
 def test_a_detour_finds_the_plan_the_straight_route_misses(variant_models):
-    """C2 on long_arm, to (-1.518, -2.937, 2.73) m (its own grasp point, rounded to the mm):
-    from the straight joint path SLSQP ends 1.75 mm off it at its iteration limit; before
-    calling the request infeasible, ``plan`` tries the joint path of the flyable C1 plan,
-    which detours, and finds a plan that keeps every limit. (The paper's chaser had such a
-    request, 19 cm from its grasp point, until feasibility restoration let the straight start
-    plan it.)"""
+    """C2 on corner_mount, to (3.225, -0.959, 2.268) m (3.2 cm from its own grasp point):
+    from the straight joint path SLSQP ends at its iteration limit with link 3 0.31 m into
+    the base; before calling the request infeasible, ``plan`` tries the joint path of the
+    flyable C1 plan, which detours, and finds a plan that keeps every limit. (long_arm's own
+    grasp point was such a request until the line search's second-order correction let the
+    straight start plan it; the paper's chaser had one 19 cm from its grasp point until
+    feasibility restoration did.)"""
     from dmc import InfeasiblePlanError
     from dmc.chaser_variants import VARIANTS
     from dmc.planner.problem import build_problem
     from dmc.planner.solve import solve
 
-    v = next(v for v in VARIANTS if v.name == "long_arm")
+    v = next(v for v in VARIANTS if v.name == "corner_mount")
     model = variant_models[v.name]
     q0 = tuple(float(a) for a in np.radians(v.q0_deg))  # its start, as variant_scenario's
-    s = PAPER_SCENARIO.with_(q0_arm=q0, case="C2", target=(-1.518, -2.937, 2.73))
+    s = PAPER_SCENARIO.with_(q0_arm=q0, case="C2", target=(3.225, -0.959, 2.268))
     with pytest.raises(InfeasiblePlanError):
         solve(build_problem(model, s, start="straight"))
     res = plan(model, s)
@@ -315,13 +316,12 @@ def test_a_detour_finds_the_plan_the_straight_route_misses(variant_models):
 
 
 def test_a_warm_start_that_leads_nowhere_is_continued_through_the_halfway_point(variant_models):
-    """corner_mount, shape-blind C2: from the plan at its own grasp point, the grasp point
-    moved by 1.9 cm crosses a crease past which that plan's kind of motion stops reaching it.
-    The warm start alone finds no plan in the iterations ``plan`` gives it (nor, measured, do
-    the cold starts: "no plan" after 5.4 s; with 200 iterations it ends at its iteration limit
-    on a 4.27 m path); ``plan`` then, before the cold starts, goes through the grasp point
-    halfway from where the previous plan ends, and plans the request from there (converged,
-    3.82 m): a plan that keeps every constraint."""
+    """corner_mount, shape-blind C2: from the plan at its own grasp point (0.94 m), the grasp
+    point moved by 1.9 cm crosses a crease past which that plan's kind of motion stops
+    reaching it. The warm start alone finds no plan in the iterations ``plan`` gives it (it
+    ends 10 mm off; measured: the cold starts plan a 3.85 m path); ``plan`` then, before the
+    cold starts, goes through the grasp point halfway from where the previous plan ends, and
+    plans the request from there (converged, 2.81 m): a plan that keeps every constraint."""
     from dmc import InfeasiblePlanError
     from dmc.chaser_variants import VARIANTS, variant_scenario
     from dmc.planner.solve import WARM_MAXITER
@@ -330,7 +330,7 @@ def test_a_warm_start_that_leads_nowhere_is_continued_through_the_halfway_point(
     model = variant_models[v.name]
     s = variant_scenario(model, v.q0_deg).with_(case="C2", avoid_collisions=False)
     first = plan(model, s)
-    moved = s.with_(target=(3.2320334135510493, -0.9215783206207723, 2.2740183710507123))
+    moved = s.with_(target=(3.2297778226637246, -0.9357203017458706, 2.2743917891703807))
     with pytest.raises(InfeasiblePlanError):
         plan(model, moved, warm_start=first.warm_start, fallback=False, maxiter=WARM_MAXITER)
     res = plan(model, moved, warm_start=first.warm_start)

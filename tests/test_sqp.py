@@ -479,3 +479,37 @@ def test_a_callback_that_ends_the_run_during_restoration_gets_its_iterate_back(m
     assert restored and res.status == sqp.STOPPED
     np.testing.assert_array_equal(res.x, seen[-1])
     assert len(seen) == restored[0] + 1  # it stopped at the restoration's first step
+
+
+def _maratos(x0, monkeypatch, second_order: bool):
+    """Nocedal and Wright's example 15.4 (Maratos's): min 2 (|x|² - 1) - x_1 on |x|² = 1, from
+    a point of the circle; the solution is (1, 0), where the Lagrangian's Hessian is the
+    identity, the run's own first B: every QP step is the exact Newton step."""
+    monkeypatch.setattr(sqp, "SECOND_ORDER", second_order)
+    iterates: list = []
+    res = sqp.run_sqp(
+        lambda x: 2.0 * (x @ x - 1.0) - x[0],
+        lambda x: 4.0 * x - np.array([1.0, 0.0]),
+        (lambda x: np.array([x @ x - 1.0]), lambda x: 2.0 * x[None, :]),
+        (lambda x: np.zeros(0), lambda x: np.zeros((0, 2))),
+        x0, [(None, None)] * 2, 100, 1e-10, callback=lambda x: iterates.append(x.copy()),
+    )  # fmt: skip
+    return res, [abs(float(x @ x) - 1.0) for x in iterates]
+
+
+def test_a_full_step_the_merit_function_rejects_is_taken_with_its_second_order_correction(
+    monkeypatch,
+):
+    x0 = np.array([np.cos(0.3), np.sin(0.3)])
+    res, off = _maratos(x0, monkeypatch, True)
+    bare, bare_off = _maratos(x0, monkeypatch, False)
+    for r in (res, bare):
+        assert r.success
+        np.testing.assert_allclose(r.x, [1.0, 0.0], atol=1e-8)
+    # the Newton step moves off the circle by |d|² (Maratos): without the correction the L1
+    # merit function cuts it, and the run creeps along the circle
+    assert bare.nit >= 2 * res.nit
+    assert bare_off[1] > bare_off[0]  # each cut step leaves the circle further
+    # with it, the steps are whole and the run converges quadratically
+    assert res.nit <= 5
+    assert off[1] < 1e-2 * off[0] and off[2] < 1e-2 * off[1]

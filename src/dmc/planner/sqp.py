@@ -20,10 +20,12 @@ damped-BFGS Hessian B of the Lagrangian, the augmented QP with one relaxation va
 the linearization is inconsistent (constraints c (1 - ξ) + A d, ξ's curvature 100, times 10
 while it stays inconsistent), the L1 merit function f + Σ μ_j |c_j⁻| with μ_j = max(|λ_j|,
 (μ_j + |λ_j|) / 2), the inexact line search (Armijo with 1/10, quadratic interpolation, step
-factor >= 0.1, at most 10 trials), the reset of B to the identity on an ascent direction
-(at most 5 times), and the same convergence tests on ``ftol``. B is kept as a dense matrix,
-so it is read at the end and given at the start directly (``hessian``, in SLSQP's packed LDLᵀ
-layout, which the sidecars keep: :func:`pack_ldl`). A given B is trusted for the curvature it
+factor >= 0.1, at most 10 trials; before it shortens a full step near the constraints, that
+step with a second-order correction is tried: ``SECOND_ORDER``), the reset of B to the
+identity on an ascent direction (at most 5 times), and the same convergence tests on
+``ftol``. B is kept as a dense matrix, so it is read at the end and given at the start
+directly (``hessian``, in SLSQP's packed LDLᵀ layout, which the sidecars keep:
+:func:`pack_ldl`). A given B is trusted for the curvature it
 learnt, not for the flatness: its eigenvalues below the identity's (1) are raised to 1
 (:func:`floor_curvature`), so a warm start never steps further than a cold one would along a
 direction the last run saw as flat (measured with SciPy's SLSQP, median of 8 moves of up to
@@ -110,6 +112,25 @@ MAX_CONDITION = 1e5  # a carried B's eigenvalues are raised to at least its larg
 #: fraction of its largest: 3-9 iterations, 0.04-0.07 s). The next run floors them far higher
 #: anyway (``floor_curvature``).
 PACK_FLOOR = 1e-12
+#: When the line search would shorten the full step of a consistent QP that left the rows
+#: more violated than it found them, from an iterate near them (violation < SOC_NEAR in row
+#: units), it first tries that step with a second-order correction
+#: (:func:`_second_order_correction`; Nocedal and Wright, section 15.6). C2's end-effector
+#: position at t_f curves away from its linearization: a full step of a warm re-solve on the
+#: paper's scenario put it 6 mm off where the QP had it on the grasp point, 0.5 mm at 0.3 of
+#: the step (the error is quadratic: the Maratos effect). The L1 merit function rejected it,
+#: the quadratic interpolation cut it to 0.1-0.2, and the run crept along the constraints,
+#: then stopped early: a step cut tenfold shortens the path by less than ftol, which Kraft's
+#: test takes for convergence. Measured on C2, 2 cm warm re-solves (20 on each of the four
+#: chasers): median 0.187 -> 0.069 s (long_arm 0.42 -> 0.065 s); cold, the paper's C2 goes on
+#: from 38 iterations to 101, to a path of 1.98 m instead of 2.10 m; at 11 grasp points within
+#: 2 cm of each chaser's own, medians 0.89 / 0.36 / 0.88 / 0.60 -> 0.83 / 0.27 / 0.79 / 0.65 s
+#: (package / corner_mount / short_arm_tilted / long_arm). Without the two conditions the
+#: correction also fired far from the constraints and cost cold runs (the paper's C2 0.73 ->
+#: 1.09 s median near its grasp point, measured in an earlier version).
+SECOND_ORDER = True
+SOC_SHARE = 0.5  # a correction longer than this fraction of its step is not tried
+SOC_NEAR = 1e-2  # ... nor one from an iterate whose violation (in row units) is this or more
 
 
 def run_sqp(
@@ -203,6 +224,7 @@ def run_sqp(
             _call(callback, x)
             break
         merit0 = f + float(mu @ viol)
+        theta0 = float((viol / units).sum())  # the violation at the iterate
         h3 = gs - float(mu @ viol) * h4
         if h3 >= 0.0:  # not a descent direction of the merit function: B to the identity
             resets += 1
@@ -221,6 +243,27 @@ def run_sqp(
             dmerit = f + float(mu @ viol) - merit0
             if dmerit <= h3 / 10.0 or trials > MAX_TRIALS:
                 break
+            if (
+                trials == 1
+                and h4 == 1.0
+                and SECOND_ORDER
+                and theta0 < SOC_NEAR
+                and float((viol / units).sum()) > theta0
+            ):
+                # the full step broke curved rows to second order (the Maratos effect): try
+                # it with their correction before shortening it
+                corr = _second_order_correction(A, c, lam, meq, x, lo, hi)
+                # a correction of the second order is small beside its step: else the rows
+                # are not nearly linear here and it is no correction
+                if corr is not None and np.linalg.norm(corr) <= SOC_SHARE * np.linalg.norm(s):
+                    f2, c2 = values(x0_it + s + corr)
+                    nfev += 1
+                    viol2 = _violations(c2, meq)
+                    dm2 = f2 + float(mu @ viol2) - merit0
+                    if dm2 <= h3 / 10.0:
+                        s = s + corr
+                        x, f, c, viol = x0_it + s, f2, c2, viol2
+                        break
             alpha = max(h3 / (2.0 * (h3 - dmerit)), ALPHA_MIN)
             h3, s = alpha * h3, alpha * s
         if (abs(f - f0) < acc or np.linalg.norm(s) < acc) and float((viol / units).sum()) < acc:
@@ -349,6 +392,21 @@ def _call(callback: Callable[[Array], None] | None, x: Array) -> bool:
         except StopIteration:
             return False
     return True
+
+
+def _second_order_correction(
+    A: Array, c_trial: Array, lam: Array, meq: int, x_trial: Array, lo: Array, hi: Array
+) -> Array | None:
+    """Fletcher's second-order correction of a full step that the merit function rejected:
+    the least-norm step that zeroes, to first order, the values ``c_trial`` (m,) at the trial
+    point ``x_trial`` of the rows the QP held (the equalities and the inequalities with
+    λ_j > 0), with the Jacobian A (m, n) of the iterate, kept within the bounds; None if no
+    row binds."""
+    rows = np.concatenate([np.arange(meq), meq + np.flatnonzero(lam[meq:] > 0.0)])
+    if not len(rows):
+        return None
+    d = np.linalg.lstsq(A[rows], -c_trial[rows], rcond=1e-10)[0]
+    return np.clip(x_trial + d, lo, hi) - x_trial
 
 
 def _shortfalls(c: Array, meq: int) -> Array:
