@@ -484,7 +484,7 @@ def test_a_callback_that_ends_the_run_during_restoration_gets_its_iterate_back(m
 def _maratos(x0, monkeypatch, second_order: bool):
     """Nocedal and Wright's example 15.4 (Maratos's): min 2 (|x|² - 1) - x_1 on |x|² = 1, from
     a point of the circle; the solution is (1, 0), where the Lagrangian's Hessian is the
-    identity, the run's own first B: every QP step is the exact Newton step."""
+    identity, the run's own first B: near it the QP steps are Newton's."""
     monkeypatch.setattr(sqp, "SECOND_ORDER", second_order)
     iterates: list = []
     res = sqp.run_sqp(

@@ -123,10 +123,12 @@ PACK_FLOOR = 1e-12
 #: then stopped early: a step cut tenfold shortens the path by less than ftol, which Kraft's
 #: test takes for convergence. Measured on C2, 2 cm warm re-solves (20 on each of the four
 #: chasers): median 0.187 -> 0.069 s (long_arm 0.42 -> 0.065 s); cold, the paper's C2 goes on
-#: from 38 iterations to 101, to a path of 1.98 m instead of 2.10 m; at 11 grasp points within
-#: 2 cm of each chaser's own, medians 0.89 / 0.36 / 0.88 / 0.60 -> 0.83 / 0.27 / 0.79 / 0.65 s
-#: (package / corner_mount / short_arm_tilted / long_arm). Without the two conditions the
-#: correction also fired far from the constraints and cost cold runs (the paper's C2 0.73 ->
+#: from 38 iterations to 101, to a path of 1.98 m instead of 2.10 m; at two draws of 11 and 12
+#: grasp points within 2 cm of each chaser's own, medians 0.89 / 0.36 / 0.88 / 0.60 -> 0.83 /
+#: 0.27 / 0.79 / 0.65 s and 0.92 / 0.31 / 0.79 / 0.78 -> 1.06 / 0.26 / 1.05 / 0.90 s (package /
+#: corner_mount / short_arm_tilted / long_arm), 89 -> 88 of 92 planned, paths shorter
+#: (long_arm's own grasp point 1.04 -> 0.78 m). Without the two conditions the
+#: correction also fired far from the constraints and cost cold runs (the package's C2 0.73 ->
 #: 1.09 s median near its grasp point, measured in an earlier version).
 SECOND_ORDER = True
 SOC_SHARE = 0.5  # a correction longer than this fraction of its step is not tried
