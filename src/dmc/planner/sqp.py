@@ -127,9 +127,9 @@ PACK_FLOOR = 1e-12
 #: grasp points within 2 cm of each chaser's own, medians 0.89 / 0.36 / 0.88 / 0.60 -> 0.83 /
 #: 0.27 / 0.79 / 0.65 s and 0.92 / 0.31 / 0.79 / 0.78 -> 1.06 / 0.26 / 1.05 / 0.90 s (package /
 #: corner_mount / short_arm_tilted / long_arm), 89 -> 88 of 92 planned, paths shorter
-#: (long_arm's own grasp point 1.04 -> 0.78 m). Without the two conditions the
-#: correction also fired far from the constraints and cost cold runs (the package's C2 0.73 ->
-#: 1.09 s median near its grasp point, measured in an earlier version).
+#: (long_arm's own grasp point 1.04 -> 0.78 m). Tried whenever a full step failed (an earlier
+#: version), the correction also fired far from the constraints and cost cold runs (the
+#: package's C2 0.73 -> 1.09 s median near its grasp point).
 SECOND_ORDER = True
 SOC_SHARE = 0.5  # a correction longer than this fraction of its step is not tried
 SOC_NEAR = 1e-2  # ... nor one from an iterate whose violation (in row units) is this or more
@@ -246,9 +246,9 @@ def run_sqp(
             if dmerit <= h3 / 10.0 or trials > MAX_TRIALS:
                 break
             if (
-                trials == 1
-                and h4 == 1.0
-                and SECOND_ORDER
+                SECOND_ORDER
+                and trials == 1
+                and h4 == 1.0  # the QP was consistent
                 and theta0 < SOC_NEAR
                 and float((viol / units).sum()) > theta0
             ):
