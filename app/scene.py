@@ -97,10 +97,9 @@ class ChaserScene:
         self.client = client
         self.model = model
         # a frame (its poses and tints) is drawn by one thread at a time: the playback loop,
-        # a scrub and a new plan's first frame each draw one, and the tint cache (``_tint``)
-        # must stay what the links show (else a link keeps a stale colour: a frame of the old
-        # plan's clearances and one of the new plan's interleaved, the cache said "contact"
-        # and link 4 stayed amber)
+        # a scrub and a new plan's first frame (the result thread) each draw one, and the tint
+        # cache (``_tint``) must stay what the links show: two frames interleaved could leave
+        # it naming a colour the link no longer has, which later frames would not repaint
         self._frame_lock = threading.RLock()
         sc = client.scene
         sc.set_up_direction("+z")

@@ -110,6 +110,7 @@ class Session:
         # the playback loop's frame and a scrub never interleave: a frame computed before a
         # pause would otherwise be drawn after the scrub that followed it
         self._frame_lock = threading.RLock()
+        self._slider_t = 0.0  # the time slider's value as this session last wrote it [s]
         self._debounce = Debouncer(DEBOUNCE_S, self._submit)
         self._quiet = QuietWrites()  # true while this thread writes input values itself
         self._last_cursor = 0.0
@@ -478,9 +479,10 @@ class Session:
         with self._lock:
             self.result, self.traj, self.stale_reason = msg, traj, None
             self.t = t_show
-        with self._quiet():
+        with self._quiet(), self._frame_lock:
             self.ui.time.max = s.t_f
             self.ui.time.value = round(t_show, 1)
+            self._slider_t = self.ui.time.value
         self.scene.set_target_body(s.target_body)
         self.scene.set_plan(
             traj,
@@ -560,9 +562,12 @@ class Session:
     def _on_scrub(self, event: Any) -> None:
         if self._quiet:
             return
+        # the value this scrub set, read before waiting for a playback frame in progress
+        t = float(self.ui.time.value)
         with self._frame_lock:
-            self.t = float(self.ui.time.value)
-            self.scene.show_frame(self.t)
+            self.t = t
+            self._slider_t = self.ui.time.value
+            self.scene.show_frame(t)
         self._update_cursors(force=True)
 
     def _update_cursors(self, force: bool = False) -> None:
@@ -597,13 +602,18 @@ class Session:
                 with self._frame_lock:
                     if not self.ui.playing.value:  # paused while this frame was due
                         continue
+                    if self.ui.time.value != self._slider_t:
+                        continue  # a scrub set the slider since this loop did: its frame wins
                     t = self.t + dt * speed
                     if t > traj.t[-1]:
                         t = 0.0 if self.ui.loop.value else float(traj.t[-1])
                     self.t = t
-                    self.scene.show_frame(t)
+                    # the slider first, the frame after: a scrub that lands while the frame is
+                    # drawn keeps its value (it waits for this frame, then shows its own)
                     with self._quiet():
                         self.ui.time.value = round(t, 1)
+                    self._slider_t = self.ui.time.value
+                    self.scene.show_frame(t)
                 self._update_cursors()
             except Exception:  # a closed client mid-frame
                 if self.closed:

@@ -465,6 +465,40 @@ def test_clearance_chart_and_links_tinted_on_contact(browser, dash, tmp_path):
     page.close()
 
 
+def test_a_scrub_during_a_playback_frame_keeps_its_time(browser, dash):
+    """A scrub that lands while the playback loop draws a frame (slowed here to 0.3 s, as on
+    a loaded machine) waits for that frame, then shows its own time: the loop does not write
+    its time over the scrub's (CI once saw the scrub to t_f end at t = 0.6 s, link 4 untinted)."""
+    import threading
+
+    page, session = _open(browser, dash)
+    scene = session.scene
+    real = scene.show_frame
+    in_frame = threading.Event()
+
+    def slow(t: float) -> None:  # the playback loop's frames only (the test is the main thread)
+        if threading.current_thread() is not threading.main_thread():
+            in_frame.set()
+            time.sleep(0.3)
+        real(t)
+
+    scene.show_frame = slow  # type: ignore[method-assign]
+    try:
+        session.ui.loop.value = True
+        session.ui.playing.value = True
+        in_frame.clear()
+        assert in_frame.wait(10), "no playback frame"
+        session.ui.playing.value = False
+        t_end = float(session.traj.t[-1])
+        session.ui.time.value = t_end  # while that frame is drawn
+        time.sleep(0.5)  # later frames, if any, would come now
+        assert session.t == t_end and scene._t == t_end
+        assert session.ui.time.value == t_end
+    finally:
+        scene.show_frame = real  # type: ignore[method-assign]
+    page.close()
+
+
 def test_sweep_panel_fills_a_map_on_the_pool_and_loads_a_cell(browser, dash):
     page, session = _open(browser, dash)
     session.apply_scenario(PAPER_SCENARIO.with_(case="C1"))
