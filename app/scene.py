@@ -208,24 +208,13 @@ class ChaserScene:
             body_clearance: least distance [m] of each body at each sample; links are tinted
                 amber inside ``margin`` [m] and red on contact during playback.
         """
-        with self._frame_lock:
-            self._set_plan(traj, ghost, v_final, body_clearance, margin, t)
-
-    def _set_plan(
-        self,
-        traj: Trajectory,
-        ghost: Trajectory | None,
-        v_final: np.ndarray,
-        body_clearance: dict[str, list[float]] | None,
-        margin: float,
-        t: float,
-    ) -> None:
-        self.traj, self.ghost_traj = traj, ghost
-        self._body_clearance = {k: np.asarray(v) for k, v in (body_clearance or {}).items()}
-        self._margin = margin
-        self._ghost_miss = (
-            0.0 if ghost is None else float(np.linalg.norm(ghost.ee_pos[-1] - traj.ee_pos[-1]))
-        )
+        with self._frame_lock:  # a frame drawn meanwhile sees the old plan or the new one
+            self.traj, self.ghost_traj = traj, ghost
+            self._body_clearance = {k: np.asarray(v) for k, v in (body_clearance or {}).items()}
+            self._margin = margin
+            self._ghost_miss = (
+                0.0 if ghost is None else float(np.linalg.norm(ghost.ee_pos[-1] - traj.ee_pos[-1]))
+            )
         sc = self.client.scene
         pts = traj.ee_pos
         tip = pts[-1]
@@ -312,38 +301,35 @@ class ChaserScene:
     def show_frame(self, t: float) -> None:
         """Move every body to its planned pose at time t [s] (and the ghost if shown)."""
         with self._frame_lock:
-            self._show_frame(t)
-
-    def _show_frame(self, t: float) -> None:
-        if self.traj is None:
-            return
-        self._t = t
-        q, p, R = _interp(self.traj, t)
-        poses = link_poses(self.model, q, R, p)
-        ghost = None
-        if self.show_ghost and self.ghost_traj is not None:
-            gq, gp, gR = _interp(self.ghost_traj, t)
-            ghost = link_poses(self.model, gq, gR, gp)
-        wxyz = wxyz_from_matrix(poses.R)
-        k = round(float(np.clip(t, 0.0, self.traj.t[-1])) / self.traj.dt)
-        target = _target_at(self.traj, t)
-        with self.client.atomic():
-            if target is not None:  # the target turns during playback (a spinning one)
-                self.target.position, self.target.wxyz = target
-            for b, h in self._nodes.items():
-                h.position = tuple(poses.p[b])
-                h.wxyz = tuple(wxyz[b])
-                self._set_tint(b, h, k)
-            if ghost is not None:
-                gw = wxyz_from_matrix(ghost.R)
-                for b, h in self._ghost.items():
-                    h.position = tuple(ghost.p[b])
-                    h.wxyz = tuple(gw[b])
-                angle = math.degrees(2 * math.acos(min(1.0, abs(float(gw[0][0])))))
-                self.ghost_label.text = (
-                    f"without wheels: base turned {angle:.2f}°, grasp missed by "
-                    f"{self._ghost_miss * 100:.1f} cm"
-                )
+            if self.traj is None:
+                return
+            self._t = t
+            q, p, R = _interp(self.traj, t)
+            poses = link_poses(self.model, q, R, p)
+            ghost = None
+            if self.show_ghost and self.ghost_traj is not None:
+                gq, gp, gR = _interp(self.ghost_traj, t)
+                ghost = link_poses(self.model, gq, gR, gp)
+            wxyz = wxyz_from_matrix(poses.R)
+            k = round(float(np.clip(t, 0.0, self.traj.t[-1])) / self.traj.dt)
+            target = _target_at(self.traj, t)
+            with self.client.atomic():
+                if target is not None:  # the target turns during playback (a spinning one)
+                    self.target.position, self.target.wxyz = target
+                for b, h in self._nodes.items():
+                    h.position = tuple(poses.p[b])
+                    h.wxyz = tuple(wxyz[b])
+                    self._set_tint(b, h, k)
+                if ghost is not None:
+                    gw = wxyz_from_matrix(ghost.R)
+                    for b, h in self._ghost.items():
+                        h.position = tuple(ghost.p[b])
+                        h.wxyz = tuple(gw[b])
+                    angle = math.degrees(2 * math.acos(min(1.0, abs(float(gw[0][0])))))
+                    self.ghost_label.text = (
+                        f"without wheels: base turned {angle:.2f}°, grasp missed by "
+                        f"{self._ghost_miss * 100:.1f} cm"
+                    )
 
     def tint(self, name: str, k: int) -> str:
         """ "contact", "near" or "" for body ``name`` at sample k (the playback's tint)."""

@@ -75,6 +75,12 @@ def end_effector_at_t_f(model, traj) -> np.ndarray:
     return end_effector_position(model, ends[1], None, com[0] - com[1])
 
 
+def within_joint_limits(model, q_arm: np.ndarray, tol: float = 1e-6) -> bool:
+    """Whether arm angles q_arm (N, 7) [rad] keep the description's joint limits, less tol."""
+    lo, hi = model.q_lower[model.arm], model.q_upper[model.arm]
+    return bool(np.all(q_arm >= lo - tol) and np.all(q_arm <= hi + tol))
+
+
 def wait_until(cond, timeout: float = 60.0, what: str = "") -> None:
     """Poll ``cond()`` every 0.1 s until it is true, or fail naming ``what``."""
     end = time.monotonic() + timeout

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from conftest import end_effector_at_t_f
+from conftest import end_effector_at_t_f, within_joint_limits
 from dmc import PAPER_SCENARIO, InfeasiblePlanError, plan
 from dmc._distance_kernels import seg_box_sd, seg_seg_sq
 from dmc.collision import (
@@ -487,6 +487,5 @@ def test_a_request_the_other_starts_miss_is_planned_with_a_wider_screen(variant_
     assert d >= s.clearance - 1e-3, (d, pair, t)
     tr = res.trajectory
     assert np.linalg.norm(end_effector_at_t_f(model, tr) - np.asarray(s.target)) < 1e-3
-    lo, hi = model.q_lower[model.arm], model.q_upper[model.arm]
-    assert np.all(tr.q_arm >= lo - 1e-6) and np.all(tr.q_arm <= hi + 1e-6)
+    assert within_joint_limits(model, tr.q_arm)
     assert np.abs(tr.tau_rw).max() <= s.tau_max * (1 + 1e-6)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import end_effector_at_t_f
+from conftest import end_effector_at_t_f, within_joint_limits
 from dmc import (
     PAPER_SCENARIO,
     InfeasiblePlanError,
@@ -311,8 +311,7 @@ def test_a_detour_finds_the_plan_the_straight_route_misses(variant_models):
     assert m.final_velocity_error_mps < 1e-4
     assert m.min_clearance_m >= s.clearance - 5e-4
     assert m.max_base_attitude_deviation_rad < 1e-9
-    q, lo, hi = res.trajectory.q_arm, model.q_lower[model.arm], model.q_upper[model.arm]
-    assert np.all(q >= lo - 1e-6) and np.all(q <= hi + 1e-6)
+    assert within_joint_limits(model, res.trajectory.q_arm)
 
 
 def test_a_warm_start_that_leads_nowhere_is_continued_through_the_halfway_point(variant_models):
@@ -339,8 +338,7 @@ def test_a_warm_start_that_leads_nowhere_is_continued_through_the_halfway_point(
     assert m.final_position_error_m < 1e-3 and m.final_velocity_error_mps < 1e-4
     assert m.max_abs_tau_Nm <= s.tau_max * (1 + 1e-6)
     assert m.max_base_attitude_deviation_rad < 1e-9
-    q, lo, hi = res.trajectory.q_arm, model.q_lower[model.arm], model.q_upper[model.arm]
-    assert np.all(q >= lo - 1e-6) and np.all(q <= hi + 1e-6)
+    assert within_joint_limits(model, res.trajectory.q_arm)
     p_ee = end_effector_at_t_f(model, res.trajectory)
     assert np.linalg.norm(p_ee - np.asarray(moved.target)) < 1e-3
 

@@ -316,18 +316,13 @@ def solve(
                 f"re-solved on {finer} RK4 steps (on {steps} the arm angles were off by "
                 f"{err:.2g} rad)"
             )
-            again = build_problem(
-                prob.model, prob.scenario, x, reach_hint=prob.q_reach, opt_steps=finer,
-                screen_m=prob.screen_m,
-            )  # fmt: skip
+            grid = dict(reach_hint=prob.q_reach, opt_steps=finer, screen_m=prob.screen_m)
+            again = build_problem(prob.model, prob.scenario, x, **grid)
             hessian = exc.hessian  # the variables are the same
             if _sampled_violation(again.evaluate(x)) > UNCONVERGED:
                 # x's motion on the finer grid is another one (it went past a configuration
                 # where eq. (3) is singular): start where this solve started
-                again = build_problem(
-                    prob.model, prob.scenario, prob.x0, reach_hint=prob.q_reach, opt_steps=finer,
-                    screen_m=prob.screen_m,
-                )  # fmt: skip
+                again = build_problem(prob.model, prob.scenario, prob.x0, **grid)
                 hessian = None
             prob, warm_started = again, True
             continue
@@ -723,7 +718,7 @@ def plan(
             (WIDE, SCREEN_WIDE_M, "sqp"),
             (LAST_TRY, SCREEN_M, "scipy-slsqp"),
         ):
-            if screen_m != SCREEN_M and not scenario.avoid_collisions:
+            if how == WIDE and not scenario.avoid_collisions:
                 continue  # nothing to screen
             again = build_problem(
                 model, scenario, prob.x0, reach_hint=prob.q_reach, screen_m=screen_m

@@ -219,14 +219,14 @@ def run_sqp(
         f0, x0_it = f, x.copy()
         gs = float(g @ s)
         viol = _violations(c, meq)
+        theta0 = float((viol / units).sum())  # the violation at the iterate, in row units
         h1 = abs(gs) + float(np.abs(lam) @ np.abs(c))
         mu = np.maximum(np.abs(lam), 0.5 * (mu + np.abs(lam)))
-        if h1 < acc and float((viol / units).sum()) < acc:
+        if h1 < acc and theta0 < acc:
             status = 0
             _call(callback, x)
             break
         merit0 = f + float(mu @ viol)
-        theta0 = float((viol / units).sum())  # the violation at the iterate
         h3 = gs - float(mu @ viol) * h4
         if h3 >= 0.0:  # not a descent direction of the merit function: B to the identity
             resets += 1
