@@ -464,22 +464,22 @@ def test_screening_prefilter_keeps_every_near_item(model, case, rng):
 
 
 def test_a_request_the_other_starts_miss_is_planned_with_a_wider_screen(variant_models, tmp_path):
-    """short_arm_tilted's C2 1.6 cm from its own grasp point: from the case's initial guess and
-    from the flyable C1 plan's path the run wanders into pairs it was not constraining and
-    ends with no plan (measured: "no plan" after 5.0 s and every start, SciPy's SLSQP
-    included); constraining from the start every pair that comes within 10 cm plans it. The
-    plan, checked from the exported CSV alone: coal on the description's own collision
-    elements, placed by Pinocchio, keeps the margin (less 1 mm); the end effector at t_f
-    from the joint angles and the fixed centre of mass; the limits (7), (8)."""
+    """short_arm_tilted's C2 3.2 cm from its own grasp point: from the case's initial guess and
+    from the flyable C1 plan's path the run ends with no plan; constraining from the start
+    every pair that comes within 10 cm plans it (2.8 s in all, measured; the request of this
+    test moves when the optimizer changes: (0.5066, -1.2970, 2.1682) was one until the
+    Hessian's changes for flat valleys, where the other starts had wandered into pairs they
+    were not constraining). The plan, checked from the exported CSV alone: coal on the
+    description's own collision elements, placed by Pinocchio, keeps the margin (less 1 mm);
+    the end effector at t_f from the joint angles and the fixed centre of mass; the limits
+    (7), (8)."""
     from dmc.chaser_variants import VARIANTS, variant_scenario
     from dmc.export import save_plan
     from dmc.planner.solve import WIDE
 
     v = next(v for v in VARIANTS if v.name == "short_arm_tilted")
     model = variant_models[v.name]
-    s = variant_scenario(model, v.q0_deg).with_(
-        case="C2", target=(0.506580290658964, -1.2969941201401343, 2.1681695266622785)
-    )
+    s = variant_scenario(model, v.q0_deg).with_(case="C2", target=(0.515, -1.315, 2.153))
     res = plan(model, s)
     assert f"by {WIDE} (none found from the case's initial guess" in res.report.message
     csv_path = save_plan(tmp_path / "wide.csv", res)

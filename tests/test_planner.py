@@ -285,27 +285,28 @@ def test_bad_inputs_name_the_field(model, changes, field, text):
 
 
 def test_a_detour_finds_the_plan_the_straight_route_misses(variant_models):
-    """C2 on corner_mount, to (3.225, -0.959, 2.268) m (3.2 cm from its own grasp point):
-    from the straight joint path SLSQP ends at its iteration limit with link 3 0.31 m into
-    the base; before calling the request infeasible, ``plan`` tries the joint path of the
-    flyable C1 plan, which detours, and finds a plan that keeps every limit. (long_arm's own
-    grasp point was such a request until the line search's second-order correction let the
-    straight start plan it; the paper's chaser had one 19 cm from its grasp point until
-    feasibility restoration did.)"""
+    """C2 on short_arm_tilted at its own grasp point: from the straight joint path SLSQP ends
+    at its iteration limit with the end effector through the target's body (0.8 cm); before
+    calling the request infeasible, ``plan`` tries the joint path of the flyable C1 plan,
+    which detours, and finds a plan that keeps every limit. (Measured with one BLAS thread,
+    as ``plan`` runs: C2's long runs are sensitive to the last bits of their start. Such
+    requests move when the optimizer changes: corner_mount's (3.225, -0.959, 2.268) was one
+    until the Hessian's changes for flat valleys; long_arm's own grasp point until the line
+    search's second-order correction; the paper's chaser had one 19 cm from its grasp point
+    until feasibility restoration.)"""
     from dmc import InfeasiblePlanError
-    from dmc.chaser_variants import VARIANTS
+    from dmc.chaser_variants import VARIANTS, variant_scenario
     from dmc.planner.problem import build_problem
-    from dmc.planner.solve import solve
+    from dmc.planner.solve import one_blas_thread, solve
 
-    v = next(v for v in VARIANTS if v.name == "corner_mount")
+    v = next(v for v in VARIANTS if v.name == "short_arm_tilted")
     model = variant_models[v.name]
-    q0 = tuple(float(a) for a in np.radians(v.q0_deg))  # its start, as variant_scenario's
-    s = PAPER_SCENARIO.with_(q0_arm=q0, case="C2", target=(3.225, -0.959, 2.268))
+    s = variant_scenario(model, v.q0_deg).with_(case="C2")
     with pytest.raises(InfeasiblePlanError):
-        solve(build_problem(model, s, start="straight"))
+        one_blas_thread(lambda: solve(build_problem(model, s, start="straight")))()
     res = plan(model, s)
-    flyable = build_problem(model, s, start="flyable").x0  # the plan started on the detour
-    np.testing.assert_allclose(res.x0, flyable, rtol=1e-9, atol=1e-12)
+    flyable = one_blas_thread(lambda: build_problem(model, s, start="flyable").x0)()
+    np.testing.assert_allclose(res.x0, flyable, rtol=1e-9, atol=1e-12)  # planned on the detour
     m = res.metrics
     assert m.final_position_error_m < 1e-3 and m.max_abs_tau_Nm <= s.tau_max * (1 + 1e-6)
     assert m.final_velocity_error_mps < 1e-4
@@ -469,21 +470,24 @@ def test_c3_whose_every_grasp_configuration_breaks_the_clearance_is_refused(vari
 
 
 @pytest.mark.parametrize(
-    "case, n_samples, remedy",
+    "case, n_samples, target, remedy",
     [
-        ("C3", 11, "final state corrected by the converged motion"),
-        ("C2", 26, "re-solved on 200 RK4 steps"),
+        ("C3", 11, (1.787, -1.827, 1.693), "final state corrected by the converged motion"),
+        ("C2", 26, PAPER_SCENARIO.target, "re-solved on 200 RK4 steps"),
     ],
 )
-def test_a_plan_on_too_coarse_a_grid_is_solved_again(model, case, n_samples, remedy):
+def test_a_plan_on_too_coarse_a_grid_is_solved_again(model, case, n_samples, target, remedy):
     """On a coarse optimizer grid (n_samples - 1 RK4 steps) a plan can keep every constraint
-    on that grid but not in the motion eq. (3) really gives its wheel rates. C3 on 10 steps
-    misses the grasp point by 1.1 mm in that motion, with the arm angles close to it: the
-    optimizer's final-state rows are corrected by the difference and solved again. C2 on 25
-    steps is 0.075 rad off: it is solved again on a finer grid. Either way, what comes back is
-    the converged motion: an independent RK4 (dmc.rollout) on 4000 steps agrees to 1e-6 rad
-    and reaches the grasp point within 1 mm, inside the joint limits and the speed limits."""
-    s = PAPER_SCENARIO.with_(case=case, n_samples=n_samples)
+    on that grid but not in the motion eq. (3) really gives its wheel rates. C3 on 10 steps,
+    3 cm from the paper's grasp point, misses it by 1.2 mm in that motion, with the arm
+    angles close to it: the optimizer's final-state rows are corrected by the difference and
+    solved again (the paper's own grasp point was such a request until the Hessian's changes
+    for flat valleys, ``dmc.planner.sqp.SKIP_NEGATIVE_CURVATURE``, let C3 converge on its
+    coarse grid). C2 on 25 steps is off: it is solved again on a finer grid. Either way, what
+    comes back is the converged motion: an independent RK4 (dmc.rollout) on 4000 steps agrees
+    to 1e-6 rad and reaches the grasp point within 1 mm, inside the joint limits and the
+    speed limits."""
+    s = PAPER_SCENARIO.with_(case=case, n_samples=n_samples, target=target)
     res = plan(model, s)
     assert remedy in res.report.message
     prob = build_problem(model, s)

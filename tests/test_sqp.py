@@ -5,6 +5,8 @@ one run to the next, and the planner's warm starts built on it."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from scipy.optimize import linprog, minimize
@@ -12,8 +14,8 @@ from scipy.optimize import linprog, minimize
 from dmc.planner import sqp
 
 
-def _problem():
-    """A small nonlinear programme: Rosenbrock in 4 variables on a ball, one equality."""
+def _rosenbrock():
+    """Rosenbrock's function in any number of variables and its gradient."""
 
     def f(x):
         return float(np.sum(100.0 * (x[1:] - x[:-1] ** 2) ** 2 + (1 - x[:-1]) ** 2))
@@ -24,6 +26,12 @@ def _problem():
         d[1:] += 200.0 * (x[1:] - x[:-1] ** 2)
         return d
 
+    return f, g
+
+
+def _problem():
+    """A small nonlinear programme: Rosenbrock in 4 variables on a ball, one equality."""
+    f, g = _rosenbrock()
     eq = (lambda x: np.array([x[0] + 2.0 * x[3] - 1.0]), lambda x: np.array([[1.0, 0, 0, 2.0]]))
     ineq = (lambda x: np.array([2.0 - x @ x]), lambda x: -2.0 * x[None, :])
     return f, g, eq, ineq
@@ -484,8 +492,10 @@ def test_a_callback_that_ends_the_run_during_restoration_gets_its_iterate_back(m
 def _maratos(x0, monkeypatch, second_order: bool):
     """Nocedal and Wright's example 15.4 (Maratos's): min 2 (|x|² - 1) - x_1 on |x|² = 1, from
     a point of the circle; the solution is (1, 0), where the Lagrangian's Hessian is the
-    identity, the run's own first B: near it the QP steps are Newton's."""
+    identity, the run's own first B: near it the QP steps are Newton's. Without the
+    correction, Kraft's own line search (no step memory either)."""
     monkeypatch.setattr(sqp, "SECOND_ORDER", second_order)
+    monkeypatch.setattr(sqp, "STEP_MEMORY", second_order)
     iterates: list = []
     res = sqp.run_sqp(
         lambda x: 2.0 * (x @ x - 1.0) - x[0],
@@ -513,3 +523,123 @@ def test_a_full_step_the_merit_function_rejects_is_taken_with_its_second_order_c
     # with it, the steps are whole and the run converges quadratically
     assert res.nit <= 5
     assert off[1] < 1e-2 * off[0] and off[2] < 1e-2 * off[1]
+
+
+def test_the_bfgs_update_meets_the_secant_condition_and_skips_steps_of_no_positive_curvature():
+    """Powell's damped BFGS: B+ s = y when sᵀy >= 0.2 sᵀBs; below that y is replaced by a
+    mix with B s that keeps sᵀB+ s = 0.2 sᵀBs; B+ stays symmetric positive definite. A step
+    with sᵀy <= 0 leaves B as it is: damped, its y (here with a large component across s,
+    as the clearance rows' curvature gives) would make B stiff across s."""
+    rng = np.random.default_rng(3)
+    n = 5
+    M = rng.normal(size=(n, n))
+    B = M @ M.T + np.eye(n)
+    s = rng.normal(size=n)
+    y = B @ s + 0.1 * rng.normal(size=n)
+    assert s @ y >= 0.2 * s @ B @ s
+    B1 = sqp._bfgs(B, s, y)
+    np.testing.assert_allclose(B1 @ s, y, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(B1, B1.T)
+    assert np.linalg.eigvalsh(B1).min() > 0
+    y_low = 0.05 * (B @ s)  # sᵀy = 0.05 sᵀBs
+    B2 = sqp._bfgs(B, s, y_low)
+    assert s @ B2 @ s == pytest.approx(0.2 * s @ B @ s, rel=1e-10)
+    assert np.linalg.eigvalsh(B2).min() > 0
+    # no positive curvature along s, and much across it
+    across = np.linalg.svd(s[None, :])[2][1]  # a unit vector orthogonal to s
+    y_neg = -0.5 * (B @ s) + 1e3 * across
+    assert s @ y_neg < 0
+    assert sqp._bfgs(B, s, y_neg) is B
+    damped = sqp._bfgs(B, s, y_neg, skip_negative=False)  # Kraft's, as in relaxed phases
+    assert across @ damped @ across > 10 * (across @ B @ across)
+
+
+def test_the_first_consistent_qp_after_relaxed_ones_is_solved_from_the_identity(monkeypatch):
+    """The circle x² + y² = 1 in the box |x|, |y| <= 1.5, from (0.05, 0.02): its linearization
+    asks for a step the box does not hold (2 x·d = 1 - |x|², 2 x·d <= 0.21), so the QP is
+    relaxed. The B of that phase (here the carried diag(5, 2)) belongs to the relaxed
+    problem; the first consistent QP is solved again from the identity, and the run ends on
+    the circle's point nearest (2, 1)."""
+    f = lambda x: float((x[0] - 2.0) ** 2 + (x[1] - 1.0) ** 2)  # noqa: E731
+    g = lambda x: np.array([2 * (x[0] - 2.0), 2 * (x[1] - 1.0)])  # noqa: E731
+    eq = (lambda x: np.array([x @ x - 1.0]), lambda x: 2.0 * x[None, :])
+    ineq = (lambda x: np.array([x[0] + 5.0]), lambda x: np.array([[1.0, 0.0]]))
+    calls: list = []
+    real = sqp._search_direction
+
+    def recording(B, *args):
+        step = real(B, *args)
+        calls.append((B.copy(), None if isinstance(step, int) else step[2]))
+        return step
+
+    monkeypatch.setattr(sqp, "_search_direction", recording)
+    carried = sqp.pack_ldl(np.eye(2), np.array([5.0, 2.0]))
+    x0 = np.array([0.05, 0.02])
+    res = sqp.run_sqp(f, g, eq, ineq, x0, [(-1.5, 1.5)] * 2, 100, 1e-12, hessian=carried)
+    assert res.success
+    np.testing.assert_allclose(res.x, np.array([2.0, 1.0]) / np.sqrt(5.0), atol=1e-7)
+    assert calls[0][1] < 1.0  # relaxed, with the carried B
+    np.testing.assert_allclose(calls[0][0], np.diag([5.0, 2.0]))
+    first = next(k for k, (_, h4) in enumerate(calls) if h4 == 1.0)
+    assert not np.allclose(calls[first][0], np.eye(2))
+    np.testing.assert_array_equal(calls[first + 1][0], np.eye(2))  # solved again from I
+    assert calls[first + 1][1] == 1.0
+    monkeypatch.setattr(sqp, "FRESH_WHEN_CONSISTENT", False)
+    calls.clear()
+    sqp.run_sqp(f, g, eq, ineq, x0, [(-1.5, 1.5)] * 2, 100, 1e-12, hessian=carried)
+    assert not any(np.allclose(B, np.eye(2)) for B, _ in calls)  # without: B goes on
+
+
+@pytest.mark.parametrize("memory", [True, False])
+def test_after_the_line_search_shortens_a_step_the_next_step_is_no_longer(monkeypatch, memory):
+    """Rosenbrock's valley in 6 variables, unconstrained, from (-1.2, 1, ...): Kraft's line
+    search cuts a step and the next QP step is long again (4 times on this run); with the
+    step memory, the step after a cut one stays within it (the QP solved in that box)."""
+    monkeypatch.setattr(sqp, "STEP_MEMORY", memory)
+    f, g = _rosenbrock()
+    n = 6
+    none = (lambda x: np.zeros(0), lambda x: np.zeros((0, n)))
+    calls = [0]
+
+    def counted(x):
+        calls[0] += 1
+        return f(x)
+
+    xs = [np.array([-1.2, 1.0] * 3)]
+    evals: list = []
+
+    def cb(x):
+        xs.append(np.array(x))
+        evals.append(calls[0])
+
+    res = sqp.run_sqp(counted, g, none, none, xs[0], [(None, None)] * n, 300, 1e-10, callback=cb)
+    assert res.success
+    steps = [float(np.abs(b - a).max()) for a, b in itertools.pairwise(xs)]
+    cut = np.diff([1, *evals]) > 1  # the line search took more than one trial
+    assert cut.sum() >= 3
+    longer = [k for k in range(len(steps) - 1) if cut[k] and steps[k + 1] > steps[k] * (1 + 1e-9)]
+    if memory:
+        assert not longer
+        np.testing.assert_allclose(res.x, np.ones(n), atol=1e-5)  # the global minimum
+    else:
+        assert len(longer) >= 2
+
+
+def test_the_papers_c2_goes_further_down_its_valley_than_with_kraft_s_hessian_and_steps(
+    model, paper_plans, monkeypatch
+):
+    """The paper's C2 with Kraft's damped BFGS everywhere, its B carried from the relaxed QPs
+    into the consistent ones and no step memory takes steps far shorter than the valley's
+    curvature allows and stops on a longer path (measured: 1.98 m in 101 iterations); with
+    the three changes, a shorter path (1.93 m, 113 iterations) that keeps every
+    constraint."""
+    from dmc import PAPER_SCENARIO, plan
+
+    ours = paper_plans["C2"]
+    for flag in ("SKIP_NEGATIVE_CURVATURE", "FRESH_WHEN_CONSISTENT", "STEP_MEMORY"):
+        monkeypatch.setattr(sqp, flag, False)
+    kraft = plan(model, PAPER_SCENARIO.with_(case="C2"))
+    assert ours.metrics.path_length_m < kraft.metrics.path_length_m - 0.02
+    s, m = PAPER_SCENARIO, ours.metrics
+    assert m.final_position_error_m < 1e-3 and m.max_abs_tau_Nm <= s.tau_max * (1 + 1e-6)
+    assert m.min_clearance_m >= s.clearance - 5e-4

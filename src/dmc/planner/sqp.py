@@ -15,7 +15,9 @@ thousands. A run whose relaxed QPs stall (see below) restores feasibility first,
 Levenberg-Marquardt on the violation alone (``STALL_XI``), as filter SQP methods do
 (Fletcher and Leyffer 2002).
 
-Everything else is Kraft's algorithm, step for step (``slsqp_optmz.f``): the QP with the
+Three changes to B and its steps fit it to the planner's flat, curved valleys
+(``SKIP_NEGATIVE_CURVATURE``, ``FRESH_WHEN_CONSISTENT``, ``STEP_MEMORY``). Everything else is
+Kraft's algorithm, step for step (``slsqp_optmz.f``): the QP with the
 damped-BFGS Hessian B of the Lagrangian, the augmented QP with one relaxation variable ξ when
 the linearization is inconsistent (constraints c (1 - ξ) + A d, ξ's curvature 100, times 10
 while it stays inconsistent), the L1 merit function f + Σ μ_j |c_j⁻| with μ_j = max(|λ_j|,
@@ -133,6 +135,38 @@ PACK_FLOOR = 1e-12
 SECOND_ORDER = True
 SOC_SHARE = 0.5  # a correction longer than this fraction of its step is not tried
 SOC_NEAR = 1e-2  # ... nor one from an iterate whose violation (in row units) is this or more
+#: Three changes to Kraft's quasi-Newton Hessian B and its steps, for the planner's flat,
+#: curved valleys. Traced on the paper's C2 (cold, 101 iterations), B's curvature on the
+#: null space of the binding rows was 1e2-5e4 where the Lagrangian's own (by finite
+#: differences) was -4 to 7, most of it 1e-4 to 1e-2: steps 100-1000 times too short, 75
+#: iterations of valley descent at 1e-3 m each. B had learnt it from steps of negative
+#: curvature (sᵀy / sᵀBs down to -485, the clearance and torque rows' curvature times their
+#: multipliers: the full-space Hessian has eigenvalues near -1e4): Powell's damping then
+#: replaces y by θ y + (1 - θ) B s with θ ~ 1e-3, and θ y still puts curvature of order
+#: |θ y|² / (0.2 sᵀBs) along y, across the valley as well.
+#: SKIP_NEGATIVE_CURVATURE: a step of a consistent QP with sᵀy <= 0 leaves B as it is (the
+#: other standard choice, Nocedal and Wright, section 18.3); 0 < sᵀy < 0.2 sᵀBs is damped as
+#: before, and so is every step of a relaxed QP: skipped there too, B stayed too soft for the
+#: relaxed steps, which the line search then cut to 1/100 for the rest of the run (C2 at 96
+#: grasp points, the four chasers' own and 23 within 2 cm of each: 86 planned, against 92
+#: with Kraft's B and 93 damped in relaxed phases).
+#: FRESH_WHEN_CONSISTENT: the first consistent QP after relaxed ones is solved again from the
+#: identity: B learnt the relaxed problem's curvature from steps scaled by 1 - ξ.
+#: STEP_MEMORY: after the line search shortened a consistent QP's step, the next consistent
+#: QP's step is kept within the step taken (an infinity-norm box in the scaled variables,
+#: the QP solved again within it), doubled after each whole step that reaches it. With a
+#: softer B, the paper's C2 took whole QP steps of |d| ~ 1 that the merit function cut to
+#: 0.1 twenty times in a row (the rows curve: the violation rose from 4e-3 to 0.1-0.3): a QP
+#: solved within the radius gives a better step than a cut of the unbounded one.
+#: Measured with the three, C2 cold at those 96 grasp points (``plan``): 92 -> 93 planned,
+#: median 0.765 -> 0.524 s (at the own grasp points of package / long_arm 101 -> 113 / 158 ->
+#: 129 iterations, paths 1.98 -> 1.93 / 0.78 -> 0.76 m); C2 warm, 20 moves of up to 2 cm on
+#: each chaser: median 0.072 -> 0.060 s (corner_mount 0.111 -> 0.088 s); C1, C3 and C4 within
+#: an iteration or two.
+SKIP_NEGATIVE_CURVATURE = True
+FRESH_WHEN_CONSISTENT = True
+STEP_MEMORY = True
+RADIUS_MIN = 1e-3  # the step memory's smallest radius (scaled variables)
 
 
 def run_sqp(
@@ -183,6 +217,8 @@ def run_sqp(
     resets, nit, status = 0, 0, 9
     stalled = restorations = 0
     f0 = f
+    relaxed = False  # a QP of this run has been relaxed since B was last reset
+    radius = np.inf  # the step memory (see STEP_MEMORY)
     s: Array = np.zeros(n)
     while True:
         nit += 1
@@ -200,6 +236,24 @@ def run_sqp(
             status = step
             break
         s, lam, h4 = step
+        if h4 < 1.0:
+            relaxed = True
+        elif relaxed and FRESH_WHEN_CONSISTENT:
+            # the first consistent QP after relaxed ones: B learnt the relaxed problem's
+            # curvature, with its steps scaled by 1 - ξ; start the consistent phase afresh
+            relaxed, B = False, np.eye(n)
+            step = _search_direction(B, g, A, c, meq, lo - x, hi - x)
+            if isinstance(step, int):
+                status = step
+                break
+            s, lam, h4 = step
+        if h4 == 1.0 and float(np.abs(s).max()) > radius:
+            # longer than the last step the line search took: the same QP within that radius
+            boxed = _search_direction(
+                B, g, A, c, meq, np.maximum(lo - x, -radius), np.minimum(hi - x, radius)
+            )
+            if not isinstance(boxed, int) and boxed[2] == 1.0:
+                s, lam, h4 = boxed
         stalled = stalled + 1 if h4 < STALL_XI else 0
         if stalled >= STALL_STEPS and restorations < MAX_RESTORATIONS:
             # the relaxed QPs keep taking a sliver of their step: restore feasibility first
@@ -213,7 +267,7 @@ def run_sqp(
             if not go_on:  # the callback ended the run at the restoration's last iterate
                 status = STOPPED
                 break
-            B, mu = np.eye(n), np.zeros(m)
+            B, mu, relaxed = np.eye(n), np.zeros(m), False
             continue
         v_old = g - A.T @ lam  # the Lagrangian's gradient, with this step's multipliers
         f0, x0_it = f, x.copy()
@@ -268,13 +322,19 @@ def run_sqp(
                         break
             alpha = max(h3 / (2.0 * (h3 - dmerit)), ALPHA_MIN)
             h3, s = alpha * h3, alpha * s
+        if STEP_MEMORY and h4 == 1.0:
+            reach = float(np.abs(s).max())
+            if trials > 1:  # the line search shortened the step: remember how far it went
+                radius = max(reach, RADIUS_MIN)
+            elif reach >= 0.9 * radius:  # a whole step as long as the memory: let it grow
+                radius *= 2.0
         if (abs(f - f0) < acc or np.linalg.norm(s) < acc) and float((viol / units).sum()) < acc:
             status = 0
             _call(callback, x)
             break
         g, A = jacobians(x)
         njev += 1
-        B_new = _bfgs(B, s, g - A.T @ lam - v_old)
+        B_new = _bfgs(B, s, g - A.T @ lam - v_old, SKIP_NEGATIVE_CURVATURE and h4 == 1.0)
         B = np.eye(n) if B_new is None else B_new  # a failed update: from the identity
         if not _call(callback, x):
             status = STOPPED
@@ -463,11 +523,14 @@ def _packed_floored(w: Array, V: Array, floor: float) -> Array | None:
     return pack_ldl(c / d, d**2)
 
 
-def _bfgs(B: Array, s: Array, y: Array) -> Array | None:
+def _bfgs(B: Array, s: Array, y: Array, skip_negative: bool = True) -> Array | None:
     """Powell's damped BFGS update of B for the step s and the Lagrangian's gradient change y
-    (None: the update is singular)."""
+    (None: the update is singular); with ``skip_negative``, B itself after a step of no
+    positive curvature, sᵀy <= 0 (``SKIP_NEGATIVE_CURVATURE``)."""
     Bs = B @ s
     sy, sBs = float(s @ y), float(s @ Bs)
+    if sy <= 0.0 and skip_negative:
+        return B
     if sy < 0.2 * sBs:
         theta = 0.8 * sBs / (sBs - sy)
         y = theta * y + (1.0 - theta) * Bs
