@@ -291,9 +291,10 @@ def test_a_detour_finds_the_plan_the_straight_route_misses(variant_models):
     which detours, and finds a plan that keeps every limit. (Measured with one BLAS thread,
     as ``plan`` runs: C2's long runs are sensitive to the last bits of their start. Such
     requests move when the optimizer changes: corner_mount's (3.225, -0.959, 2.268) was one
-    until the Hessian's changes for flat valleys; long_arm's own grasp point until the line
-    search's second-order correction; the paper's chaser had one 19 cm from its grasp point
-    until feasibility restoration.)"""
+    until the Hessian's changes for flat valleys, with which no start plans it; long_arm's
+    own grasp point until the line search's second-order correction let the straight start
+    plan it; the paper's chaser had one 19 cm from its grasp point until feasibility
+    restoration.)"""
     from dmc import InfeasiblePlanError
     from dmc.chaser_variants import VARIANTS, variant_scenario
     from dmc.planner.problem import build_problem
