@@ -501,8 +501,7 @@ def test_a_plan_on_too_coarse_a_grid_is_solved_again(model, case, n_samples, tar
     )
     assert np.abs(res.trajectory.q_arm - ref.q_arm[::k]).max() < 1e-6
     assert np.linalg.norm(ref.ee_pos[-1] - np.asarray(s.target)) < 1e-3
-    lo, hi = model.q_lower[model.arm], model.q_upper[model.arm]
-    assert np.all(ref.q_arm >= lo - 1e-9) and np.all(ref.q_arm <= hi + 1e-9)
+    assert within_joint_limits(model, ref.q_arm, tol=1e-9)
     assert np.abs(ref.dq_arm).max() <= model.dq_max[model.arm].max() * (1 + 1e-5)
 
 

@@ -120,14 +120,21 @@ def test_a_convex_qp_from_its_exact_hessian_ends_in_one_step():
     assert _kkt_residual(g, eq, ineq, ours.x, bounds) < 1e-6
 
 
-def test_an_inconsistent_linearization_is_relaxed_and_the_run_goes_on():
-    """At the origin the linearized circle x² + y² = 1 reads -1 = 0 (its gradient vanishes):
-    no step satisfies it. The relaxed QP steps anyway, and the run ends on the circle's point
-    nearest (2, 1), (2, 1) / √5, where SciPy's SLSQP ends too."""
+def _circle_problem():
+    """min |x - (2, 1)|² on the circle |x|² = 1 (with x_1 >= -5, never binding): the solution
+    is (2, 1) / √5."""
     f = lambda x: float((x[0] - 2.0) ** 2 + (x[1] - 1.0) ** 2)  # noqa: E731
     g = lambda x: np.array([2 * (x[0] - 2.0), 2 * (x[1] - 1.0)])  # noqa: E731
     eq = (lambda x: np.array([x @ x - 1.0]), lambda x: 2.0 * x[None, :])
     ineq = (lambda x: np.array([x[0] + 5.0]), lambda x: np.array([[1.0, 0.0]]))
+    return f, g, eq, ineq
+
+
+def test_an_inconsistent_linearization_is_relaxed_and_the_run_goes_on():
+    """At the origin the linearized circle x² + y² = 1 reads -1 = 0 (its gradient vanishes):
+    no step satisfies it. The relaxed QP steps anyway, and the run ends on the circle's point
+    nearest (2, 1), (2, 1) / √5, where SciPy's SLSQP ends too."""
+    f, g, eq, ineq = _circle_problem()
     res = sqp.run_sqp(f, g, eq, ineq, np.zeros(2), [(None, None)] * 2, 100, 1e-12)
     assert res.success
     np.testing.assert_allclose(res.x, np.array([2.0, 1.0]) / np.sqrt(5.0), atol=1e-7)
@@ -537,19 +544,19 @@ def test_the_bfgs_update_meets_the_secant_condition_and_skips_steps_of_no_positi
     s = rng.normal(size=n)
     y = B @ s + 0.1 * rng.normal(size=n)
     assert s @ y >= 0.2 * s @ B @ s
-    B1 = sqp._bfgs(B, s, y)
+    B1 = sqp._bfgs(B, s, y, skip_negative=True)
     np.testing.assert_allclose(B1 @ s, y, rtol=1e-10, atol=1e-10)
     np.testing.assert_allclose(B1, B1.T)
     assert np.linalg.eigvalsh(B1).min() > 0
     y_low = 0.05 * (B @ s)  # sᵀy = 0.05 sᵀBs
-    B2 = sqp._bfgs(B, s, y_low)
+    B2 = sqp._bfgs(B, s, y_low, skip_negative=True)
     assert s @ B2 @ s == pytest.approx(0.2 * s @ B @ s, rel=1e-10)
     assert np.linalg.eigvalsh(B2).min() > 0
     # no positive curvature along s, and much across it
     across = np.linalg.svd(s[None, :])[2][1]  # a unit vector orthogonal to s
     y_neg = -0.5 * (B @ s) + 1e3 * across
     assert s @ y_neg < 0
-    assert sqp._bfgs(B, s, y_neg) is B
+    assert sqp._bfgs(B, s, y_neg, skip_negative=True) is B
     damped = sqp._bfgs(B, s, y_neg, skip_negative=False)  # Kraft's, as in relaxed phases
     assert across @ damped @ across > 10 * (across @ B @ across)
 
@@ -560,10 +567,7 @@ def test_the_first_consistent_qp_after_relaxed_ones_is_solved_from_the_identity(
     relaxed. The B of that phase (here the carried diag(5, 2)) belongs to the relaxed
     problem; the first consistent QP is solved again from the identity, and the run ends on
     the circle's point nearest (2, 1)."""
-    f = lambda x: float((x[0] - 2.0) ** 2 + (x[1] - 1.0) ** 2)  # noqa: E731
-    g = lambda x: np.array([2 * (x[0] - 2.0), 2 * (x[1] - 1.0)])  # noqa: E731
-    eq = (lambda x: np.array([x @ x - 1.0]), lambda x: 2.0 * x[None, :])
-    ineq = (lambda x: np.array([x[0] + 5.0]), lambda x: np.array([[1.0, 0.0]]))
+    f, g, eq, ineq = _circle_problem()
     calls: list = []
     real = sqp._search_direction
 

@@ -523,7 +523,7 @@ def _packed_floored(w: Array, V: Array, floor: float) -> Array | None:
     return pack_ldl(c / d, d**2)
 
 
-def _bfgs(B: Array, s: Array, y: Array, skip_negative: bool = True) -> Array | None:
+def _bfgs(B: Array, s: Array, y: Array, skip_negative: bool) -> Array | None:
     """Powell's damped BFGS update of B for the step s and the Lagrangian's gradient change y
     (None: the update is singular); with ``skip_negative``, B itself after a step of no
     positive curvature, sᵀy <= 0 (``SKIP_NEGATIVE_CURVATURE``)."""
