@@ -461,8 +461,9 @@ def _count_restorations(monkeypatch, note):
 @pytest.mark.parametrize("x0", [(0.05, -0.02), (-1.0, 0.3)])
 def test_a_run_whose_relaxed_qps_stall_restores_feasibility_first(monkeypatch, x0):
     """From these starts the linearization of sin(3 x0) + x1³ = 2.5 with x0 - x1² + 1 >= 0
-    in the box |x| <= 1.5 stays inconsistent, the relaxed QPs take slivers of their steps,
-    and SLSQP's method alone ends on an ascent direction; with the restoration phase
+    in the box |x| <= 1.5 stays inconsistent and the relaxed QPs take slivers of their steps
+    (SLSQP's method alone ends on an ascent direction; without restorations the run ends
+    unsolved); with the restoration phase
     (Levenberg-Marquardt on the violation) the run reaches the optimum: feasible, and the
     KKT conditions hold (checked by a linear programme of its own)."""
 
@@ -474,6 +475,27 @@ def test_a_run_whose_relaxed_qps_stall_restores_feasibility_first(monkeypatch, x
     assert _kkt_residual(g, eq, ineq, res.x, bounds) < 1e-6
     monkeypatch.setattr(sqp, "MAX_RESTORATIONS", 0)
     assert not sqp.run_sqp(f, g, eq, ineq, np.array(x0), bounds, 200, 1e-10).success
+
+
+def test_a_run_that_stalls_after_every_restoration_ends_there_locally_infeasible(monkeypatch):
+    """min -x1 with x0 >= 1 and x0 <= 0: no point is feasible, every linearization is
+    inconsistent, and the relaxed QPs step along x1 only (the merit function falls with f).
+    Each restoration (Levenberg-Marquardt on the shortfalls) ends at x0 = 1/2, the least
+    violation (|x0 - 1|² + |x0|² is least there). When the relaxed QPs stall again after the
+    last one, the run ends at once (status 4; without that end it went on for 98 iterations,
+    x1 out to 2e9, until a QP failed)."""
+    restored = _count_restorations(monkeypatch, lambda: 1)
+    res = sqp.run_sqp(
+        lambda x: float(-x[1]),
+        lambda x: np.array([0.0, -1.0]),
+        (lambda x: np.zeros(0), lambda x: np.zeros((0, 2))),
+        (lambda x: np.array([x[0] - 1.0, -x[0]]), lambda x: np.array([[1.0, 0.0], [-1.0, 0.0]])),
+        np.array([3.0, 1.0]), [(None, None)] * 2, 200, 1e-10,
+    )  # fmt: skip
+    assert res.status == 4 and not res.success
+    assert len(restored) == sqp.MAX_RESTORATIONS
+    assert res.nit < 30
+    assert res.x[0] == pytest.approx(0.5, abs=1e-6)
 
 
 def test_a_callback_that_ends_the_run_during_restoration_gets_its_iterate_back(monkeypatch):

@@ -90,7 +90,14 @@ QP_ITER_LIMIT = 200
 #: four chasers' own and 11 up to 2 cm from it): 42 planned in 178 s without it, 46 in 58 s
 #: with it (one fewer on corner_mount, three more on the package's, one more on
 #: short_arm_tilted, whose median fell from 1.7 to 0.9 s); the paper's own C2 does not stall
-#: and is unchanged (38 iterations).
+#: and is unchanged (38 iterations). A run whose relaxed QPs stall again after its last
+#: restoration ends there (status 4: the linearization stays inconsistent at what both
+#: restorations found a local minimum of the violation; a filter method's "locally
+#: infeasible"), and the planner tries its next start. Such runs had gone on taking slivers
+#: to the iteration limit: on C2 at 96 grasp points (each chaser's own and 23 within 2 cm
+#: of it) every plan and its path are the same, and the 96 took 114 s instead of 154 s
+#: (package 2 cm from its own grasp point: "no plan" after 13 s instead of 23 s; its
+#: starts' runs end after 45-56 iterations instead of 200).
 STALL_XI = 0.02
 STALL_STEPS = 5
 MAX_RESTORATIONS = 2
@@ -255,6 +262,9 @@ def run_sqp(
             if not isinstance(boxed, int) and boxed[2] == 1.0:
                 s, lam, h4 = boxed
         stalled = stalled + 1 if h4 < STALL_XI else 0
+        if stalled >= STALL_STEPS and restorations >= MAX_RESTORATIONS:
+            status = 4  # stalled again after every restoration: locally infeasible
+            break
         if stalled >= STALL_STEPS and restorations < MAX_RESTORATIONS:
             # the relaxed QPs keep taking a sliver of their step: restore feasibility first
             restorations += 1
