@@ -1,16 +1,18 @@
 """Planner speed on four chaser geometries: the package's (the paper's scenario) and the three
 of ``dmc.chaser_variants`` (mount point and orientation, link lengths 0.7-1.3x, joint axes),
 each on its own grasp point about 0.7 m from where its end effector starts. Cold solves of
-C1-C4 and warm re-solves of C1 and C2 after moving the grasp point by up to 2 cm; medians.
-With ``--nearby N``, also cold solves at N other grasp points within 2 cm of each chaser's
-(the same N for every chaser and case): how many are planned, and the median time of all.
+C1-C4 and warm re-solves of C1 and C2 after moving the grasp point by up to 2 cm along each
+axis (uniform in a 4 cm cube: up to 3.5 cm away); medians. With ``--nearby N``, also cold
+solves at N other grasp points within 2 cm along each axis of each chaser's (the same N
+offsets, drawn with ``--seed``, for every chaser and case): how many are planned, the median
+and slowest time, and the time all took.
 With ``--c3-targets``, also C3 cold at a grasp point of each chaser's that its three joints
 reach: the first, 0.7 m from the start, in 32 fixed directions, that C3 plans. With
 ``--blind``, all of it without the collision constraints (the paper's problem: the same grasp
 points, chosen as those C1 plans with the clearance kept).
 
     python benchmarks/bench_geometries.py [--repeats 3] [--cases C1 C2 C3 C4] [--nearby 0]
-                                          [--c3-targets] [--blind]
+                                          [--seed 1] [--c3-targets] [--blind]
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--cases", nargs="*", default=["C1", "C2", "C3", "C4"])
     ap.add_argument("--nearby", type=int, default=0, help="cold solves at N nearby grasp points")
+    ap.add_argument("--seed", type=int, default=1, help="the nearby grasp points' random draw")
     ap.add_argument("--c3-targets", action="store_true", help="C3 at grasp points it reaches")
     ap.add_argument("--blind", action="store_true", help="without the collision constraints")
     a = ap.parse_args()
@@ -85,7 +88,7 @@ def main() -> None:
     for n in notes:
         print("note:", n)
     if a.nearby:
-        _nearby(robots, a.cases, a.nearby)
+        _nearby(robots, a.cases, a.nearby, a.seed)
     if a.c3_targets:
         _c3_targets(robots[1:], a.repeats)
 
@@ -115,10 +118,16 @@ def _c3_targets(robots, repeats: int) -> None:
         print(f"{name:26s} {target:28s} {_median(times)} ({it:.0f})", flush=True)
 
 
-def _nearby(robots, cases: list[str], n: int) -> None:
-    """Cold solves at n grasp points within 2 cm of each chaser's own (one draw for all)."""
-    offsets = np.random.default_rng(1).uniform(-0.02, 0.02, (n, 3))
-    print(f"\ncold at {n} grasp points within 2 cm: planned / {n}, median [s] (all), slowest [s]")
+def _nearby(robots, cases: list[str], n: int, seed: int) -> None:
+    """Cold solves at n grasp points within 2 cm along each axis of each chaser's own (one draw
+    for all; for n = 11 and seed 1, 1.4-2.5 cm away, median 2.0 cm; for n = 23 and seed 11,
+    0.7-2.9 cm, median 2.1 cm), and the time all of them took, per case."""
+    offsets = np.random.default_rng(seed).uniform(-0.02, 0.02, (n, 3))
+    total = {c: [0.0, 0, 0] for c in cases}  # seconds, planned, requests
+    print(
+        f"\ncold at {n} grasp points within 2 cm along each axis: planned / {n}, "
+        "median [s] (all), slowest [s]"
+    )
     print(f"{'chaser':26s} " + " ".join(f"{c:>20s}" for c in cases))
     for name, model, s in robots:
         cells = []
@@ -134,7 +143,12 @@ def _nearby(robots, cases: list[str], n: int) -> None:
                     pass
                 times.append(time.perf_counter() - t0)
             cells.append(f"{planned:2d} {statistics.median(times):6.3f} {max(times):7.2f}")
+            total[case][0] += sum(times)
+            total[case][1] += planned
+            total[case][2] += len(times)
         print(f"{name:26s} " + " ".join(f"{c:>20s}" for c in cells), flush=True)
+    for case, (secs, planned, requests) in total.items():
+        print(f"{case}: {planned} of {requests} planned, {secs:.1f} s in all")
 
 
 if __name__ == "__main__":

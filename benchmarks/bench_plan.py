@@ -1,8 +1,9 @@
 """Planner speed on this machine: cold solves of C1-C4 on the paper's scenario and warm-started
-re-solves after a small target change, flyable (5 cm clearance, speed limits: the default) and
-shape-blind as in the paper (``--blind``), or capturing a tumbling target (``--spin DEG_S``
-about the inertial z axis, ``--match-orientation``). Prints median and spread per case, and
-how many requests found no feasible plan.
+re-solves after a small target change (up to 2 cm along each axis, uniform: up to 3.5 cm
+away), flyable (5 cm clearance, speed limits: the default) and shape-blind as in the paper
+(``--blind``), or capturing a tumbling target (``--spin DEG_S`` about the inertial z axis,
+``--match-orientation``). Prints median and spread per case, and how many requests found no
+feasible plan.
 
     python benchmarks/bench_plan.py [--repeats 7] [--blind]
     python benchmarks/bench_plan.py --spin 2 --match-orientation --cases C1 C2 C4
@@ -77,7 +78,8 @@ def main() -> None:
         print(f"{case} cold : {_stats(cold)}   iterations {statistics.median(iters[1:]):.0f}")
         print(
             f"{case} warm : {_stats(warm)}   iterations {statistics.median(witers[1:] or [0]):.0f}"
-            f"   (target moved by up to 2 cm; {failed} of {a.repeats} found no feasible plan)"
+            f"   (target moved by up to 2 cm along each axis; {failed} of {a.repeats} found no "
+            "feasible plan)"
         )
 
 

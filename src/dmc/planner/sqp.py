@@ -13,7 +13,8 @@ Each QP is solved over a working set of its rows (``WORKING_ROWS``), grown by th
 step breaks: the QP's own solution, with DAQP's setup on a few hundred rows instead of
 thousands. A run whose relaxed QPs stall (see below) restores feasibility first, by
 Levenberg-Marquardt on the violation alone (``STALL_XI``), as filter SQP methods do
-(Fletcher and Leyffer 2002).
+(Fletcher and Leyffer 2002), and ends when it stalls again after its last restoration
+(locally infeasible: the planner tries its next start).
 
 Three changes to B and its steps fit it to the planner's flat, curved valleys
 (``SKIP_NEGATIVE_CURVATURE``, ``FRESH_WHEN_CONSISTENT``, ``STEP_MEMORY``). Everything else is
@@ -94,10 +95,12 @@ QP_ITER_LIMIT = 200
 #: restoration ends there (status 4: the linearization stays inconsistent at what both
 #: restorations found a local minimum of the violation; a filter method's "locally
 #: infeasible"), and the planner tries its next start. Such runs had gone on taking slivers
-#: to the iteration limit: on C2 at 96 grasp points (each chaser's own and 23 within 2 cm
-#: of it) every plan and its path are the same, and the 96 took 114 s instead of 154 s
-#: (package 2 cm from its own grasp point: "no plan" after 13 s instead of 23 s; its
-#: starts' runs end after 45-56 iterations instead of 200).
+#: to the iteration limit: on C2 at 96 grasp points (each chaser's own and 23 up to 2 cm
+#: along each axis from it: ``bench_geometries.py --cases C2 --repeats 1 --nearby 23 --seed
+#: 11``) every plan and its path are the same; the 92 nearby took 108-110 s instead of
+#: 118-123 s (two runs each), the package's one "no plan" 13 s instead of 17 s (its starts'
+#: runs end after 45-56 iterations instead of 200), short_arm_tilted's own grasp point
+#: 2.7-2.9 s instead of 4.3-6.8 s.
 STALL_XI = 0.02
 STALL_STEPS = 5
 MAX_RESTORATIONS = 2
@@ -262,11 +265,11 @@ def run_sqp(
             if not isinstance(boxed, int) and boxed[2] == 1.0:
                 s, lam, h4 = boxed
         stalled = stalled + 1 if h4 < STALL_XI else 0
-        if stalled >= STALL_STEPS and restorations >= MAX_RESTORATIONS:
-            status = 4  # stalled again after every restoration: locally infeasible
-            break
-        if stalled >= STALL_STEPS and restorations < MAX_RESTORATIONS:
+        if stalled >= STALL_STEPS:
             # the relaxed QPs keep taking a sliver of their step: restore feasibility first
+            if restorations >= MAX_RESTORATIONS:
+                status = 4  # stalled again after every restoration: locally infeasible
+                break
             restorations += 1
             stalled = 0
             point, steps, evals, go_on = _restore(
