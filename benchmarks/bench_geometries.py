@@ -5,7 +5,7 @@ C1-C4 and warm re-solves of C1 and C2 after moving the grasp point by up to 2 cm
 axis (uniform in a 4 cm cube: up to 3.5 cm away); medians. With ``--nearby N``, also cold
 solves at N other grasp points within 2 cm along each axis of each chaser's (the same N
 offsets, drawn with ``--seed``, for every chaser and case): how many are planned, the median
-and slowest time, and the time all took.
+and slowest time, the time all took, and which of ``plan``'s starts planned them.
 With ``--c3-targets``, also C3 cold at a grasp point of each chaser's that its three joints
 reach: the first, 0.7 m from the start, in 32 fixed directions, that C3 plans. With
 ``--blind``, all of it without the collision constraints (the paper's problem: the same grasp
@@ -21,6 +21,7 @@ import argparse
 import statistics
 import tempfile
 import time
+from collections import Counter
 
 import numpy as np
 
@@ -124,6 +125,7 @@ def _nearby(robots, cases: list[str], n: int, seed: int) -> None:
     0.7-2.9 cm, median 2.1 cm), and the time all of them took, per case."""
     offsets = np.random.default_rng(seed).uniform(-0.02, 0.02, (n, 3))
     total = {c: [0.0, 0, 0] for c in cases}  # seconds, planned, requests
+    starts: dict[str, Counter[str]] = {c: Counter() for c in cases}  # which start planned
     print(
         f"\ncold at {n} grasp points within 2 cm along each axis: planned / {n}, "
         "median [s] (all), slowest [s]"
@@ -137,8 +139,9 @@ def _nearby(robots, cases: list[str], n: int, seed: int) -> None:
                 sc = s.with_(case=case, target=tuple(float(x) for x in np.array(s.target) + off))
                 t0 = time.perf_counter()
                 try:
-                    plan(model, sc)
+                    res = plan(model, sc)
                     planned += 1
+                    starts[case][_start_of(res.report.message)] += 1
                 except DmcError:
                     pass
                 times.append(time.perf_counter() - t0)
@@ -149,6 +152,15 @@ def _nearby(robots, cases: list[str], n: int, seed: int) -> None:
         print(f"{name:26s} " + " ".join(f"{c:>20s}" for c in cells), flush=True)
     for case, (secs, planned, requests) in total.items():
         print(f"{case}: {planned} of {requests} planned, {secs:.1f} s in all")
+        for how, count in starts[case].most_common():
+            print(f"  {count:3d} by {how}")
+
+
+def _start_of(message: str) -> str:
+    """Which start a plan's report says it came from (``plan`` notes every start but the
+    case's own after the message: '...; by HOW (none found from ...)')."""
+    _, by, rest = message.rpartition("; by ")
+    return rest.split(" (none found from", 1)[0] if by else "the case's initial guess"
 
 
 if __name__ == "__main__":

@@ -463,6 +463,32 @@ def test_screening_prefilter_keeps_every_near_item(model, case, rng):
         assert np.array_equal(screen_items(prob, x), np.argwhere(wide))
 
 
+def test_a_request_no_other_start_plans_is_planned_from_a_perturbed_start(model, tmp_path):
+    """The paper's C2 at (1.7851, -1.7904, 1.6878), 2.1 cm from its grasp point: from the case's
+    initial guess, the flyable C1 plan's path and the guess with the wider screen the runs
+    end with no plan (at a local minimum of the violation: the torque limit over by 0.16 %,
+    measured); the guess moved by 0.05 times the second of the fixed normal draws plans it,
+    where "no plan" had been the answer after every start (13-23 s, measured). The plan,
+    checked from the exported CSV alone: coal on the project's meshes, placed by Pinocchio,
+    keeps the margin (less 1 mm); the end effector at t_f from the joint angles
+    and the fixed centre of mass; the limits (7), (8)."""
+    from dmc.export import save_plan
+    from dmc.planner.solve import PERTURBED
+
+    s = PAPER_SCENARIO.with_(case="C2", target=(1.7851, -1.7904, 1.6878))
+    res = plan(model, s)
+    assert f"by {PERTURBED} (draw 2 of 4) (none found from the case's initial guess" in (
+        res.report.message
+    )
+    csv_path = save_plan(tmp_path / "perturbed.csv", res)
+    d, pair, t = outside_min_clearance(csv_path, s)
+    assert d >= s.clearance - 1e-3, (d, pair, t)
+    tr = res.trajectory
+    assert np.linalg.norm(end_effector_at_t_f(model, tr) - np.asarray(s.target)) < 1e-3
+    assert within_joint_limits(model, tr.q_arm)
+    assert np.abs(tr.tau_rw).max() <= s.tau_max * (1 + 1e-6)
+
+
 def test_a_request_the_other_starts_miss_is_planned_with_a_wider_screen(variant_models, tmp_path):
     """short_arm_tilted's C2 3.2 cm from its own grasp point: from the case's initial guess and
     from the flyable C1 plan's path the run ends with no plan; constraining from the start

@@ -353,6 +353,7 @@ def test_an_infeasible_answer_says_which_starts_were_tried(model):
         InfeasiblePlanError,
         match="starts tried: the case's initial guess, the joint path of the flyable C1 plan, "
         "the case's initial guess with the clearance screened 10 cm wide, "
+        r"the case's initial guess perturbed \(4 draws\), "
         "SciPy's SLSQP from the case's initial guess",
     ):
         plan(model, s)

@@ -36,7 +36,7 @@ import functools
 import time
 from collections.abc import Callable
 from dataclasses import replace
-from typing import NamedTuple, TypeVar
+from typing import Any, NamedTuple, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -316,7 +316,9 @@ def solve(
                 f"re-solved on {finer} RK4 steps (on {steps} the arm angles were off by "
                 f"{err:.2g} rad)"
             )
-            grid = dict(reach_hint=prob.q_reach, opt_steps=finer, screen_m=prob.screen_m)
+            grid: dict[str, Any] = dict(
+                reach_hint=prob.q_reach, opt_steps=finer, screen_m=prob.screen_m
+            )
             again = build_problem(prob.model, prob.scenario, x, **grid)
             hessian = exc.hessian  # the variables are the same
             if _sampled_violation(again.evaluate(x)) > UNCONVERGED:
@@ -657,7 +659,8 @@ def plan(
     by the case's own initial guess, and that by the other one (the straight joint path, or
     the joint path of the flyable C1 plan, which detours around the chaser's body and joint
     limits; C4 follows it exactly with its null-space term), then by the case's guess again
-    with the clearance constrained from the start over a wider screen (``WIDE``), and last
+    with the clearance constrained from the start over a wider screen (``WIDE``), then by the
+    case's guess moved a little in ``PERTURBED_STARTS`` fixed draws (``PERTURBED``), and last
     by SciPy's own SLSQP from the case's guess (``LAST_TRY``: on C2's long runs the two
     optimizers part ways and each finds plans the other misses). The error raised is the
     first start's, saying what else was tried. Requests refused before solving (out of
@@ -683,13 +686,14 @@ def plan(
     tried = []
     if warm:
         leash = min(kw.get("maxiter", WARM_MAXITER), WARM_MAXITER)
+        short: dict[str, Any] = dict(kw, maxiter=leash)
         try:  # a warm start is near or nowhere: give it a short leash
-            return solve(prob, warm_started=True, t_start=t0, **dict(kw, maxiter=leash))
+            return solve(prob, warm_started=True, t_start=t0, **short)
         except InfeasiblePlanError:
             tried.append("the previous plan")
         half = _halfway_target(prob)
         if half is not None:
-            res = _through(model, prob, half, t0, dict(kw, maxiter=leash))
+            res = _through(model, prob, half, t0, short)
             if res is not None:
                 return res
             tried.append(HALFWAY)
@@ -703,30 +707,45 @@ def plan(
     other = _other_start(prob)
     if other is not None and first.report is not None:
         try:
-            return solve(build_problem(model, scenario, start=other), t_start=t0, **kw)
+            res = solve(build_problem(model, scenario, start=other), t_start=t0, **kw)
         except InfeasiblePlanError:
             tried.append(START_NAMES[other])
+        else:
+            return _noted(res, f"by {START_NAMES[other]} (none found from {', '.join(tried)})")
     if first.report is not None:
         # the case's own start again (its x0 and reaching configuration, not searched anew):
         # - WIDE: the clearance constrained from the start wherever the start's motion comes
         #   within SCREEN_WIDE_M (a run that wanders into pairs it was not constraining goes
         #   far before the dense check adds them);
+        # - PERTURBED: the case's start moved a little, in PERTURBED_STARTS fixed draws;
         # - LAST_TRY: the two optimizers part ways on C2's long runs, and each finds plans the
-        #   other misses (measured: of 7 grasp points near the paper's, 3 planned by the SQP,
-        #   4 by SciPy's SLSQP, one of them only by it)
-        for how, screen_m, optimizer in (
-            (WIDE, SCREEN_WIDE_M, "sqp"),
-            (LAST_TRY, SCREEN_M, "scipy-slsqp"),
-        ):
-            if how == WIDE and not scenario.avoid_collisions:
-                continue  # nothing to screen
-            again = build_problem(
-                model, scenario, prob.x0, reach_hint=prob.q_reach, screen_m=screen_m
+        #   other misses (measured, 2026-12-16: of 7 grasp points near the paper's, 3 planned
+        #   by the SQP, 4 by SciPy's SLSQP, one of them only by it)
+        draws = np.random.default_rng(0).normal(size=(PERTURBED_STARTS, len(prob.x0)))
+        # (each: how a plan from it is noted, what the answer lists if it finds none (None:
+        # not on its own), its start, screen and optimizer)
+        n = PERTURBED_STARTS
+        attempts: list[tuple[str, str | None, NDArray, float, str]] = []
+        if scenario.avoid_collisions:  # else WIDE has nothing to screen
+            attempts.append((WIDE, WIDE, prob.x0, SCREEN_WIDE_M, "sqp"))
+        attempts += [
+            (
+                f"{PERTURBED} (draw {k + 1} of {n})",
+                f"{PERTURBED} ({n} draws)" if k == n - 1 else None,
+                prob.x0 + PERTURBATION * d,
+                SCREEN_M,
+                "sqp",
             )
+            for k, d in enumerate(draws)
+        ]
+        attempts.append((LAST_TRY, LAST_TRY, prob.x0, SCREEN_M, "scipy-slsqp"))
+        for how, listed, x0, screen_m, optimizer in attempts:
+            again = build_problem(model, scenario, x0, reach_hint=prob.q_reach, screen_m=screen_m)
             try:
                 res = solve(again, t_start=t0, optimizer=optimizer, **kw)
             except InfeasiblePlanError:
-                tried.append(how)
+                if listed is not None:
+                    tried.append(listed)
             else:
                 return _noted(res, f"by {how} (none found from {', '.join(tried)})")
     raise InfeasiblePlanError(
@@ -755,6 +774,18 @@ LAST_TRY = "SciPy's SLSQP from the case's initial guess"
 #: with 15 cm
 SCREEN_WIDE_M = 0.10
 WIDE = f"the case's initial guess with the clearance screened {SCREEN_WIDE_M * 100:g} cm wide"
+#: before the last try, the case's initial guess moved by PERTURBATION times a normal draw
+#: (scaled variables: the guess's own are ~0.03-1.4), for each of PERTURBED_STARTS fixed
+#: draws (numpy's default_rng(0)). C2's runs from nearby starts part ways. Measured with these
+#: four (bench_geometries.py --cases C2 --nearby 23 --seed 11: each chaser's own grasp point
+#: and 23 within 2 cm along each axis of it): 91 of 92 nearby planned instead of 89, 3 of them
+#: from a perturbed start (2 by draw 2, 1 by draw 1; LAST_TRY had planned one of them, and now
+#: plans none); the one "no plan" takes 17 s instead of 11 s (a run from such a start that
+#: finds none ends soon: the optimizer ends runs that stall after their restorations). The
+#: 49-row C2 sweep: 47 planned instead of 44, in 24 s instead of 36-38 s
+PERTURBED_STARTS = 4
+PERTURBATION = 0.05
+PERTURBED = "the case's initial guess perturbed"
 START_NAMES = {
     "straight": "the straight joint path",
     "flyable": "the joint path of the flyable C1 plan",
@@ -799,9 +830,8 @@ def _through(model, prob: Problem, via: NDArray, t0: float, kw: dict) -> PlanRes
         end = build_problem(model, s, mid.x, reach_hint=prob.q_reach)
         # the Hessian as plan() would carry it from that start (so the sidecar repeats it)
         near = float(np.linalg.norm(_start_miss(end))) <= CARRY_MAX_M
-        res = solve(
-            end, warm_started=True, t_start=t0, **dict(kw, hessian=mid.hessian if near else None)
-        )
+        carried: dict[str, Any] = dict(kw, hessian=mid.hessian if near else None)
+        res = solve(end, warm_started=True, t_start=t0, **carried)
     except InfeasiblePlanError:
         return None
     return _noted(
