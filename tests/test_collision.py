@@ -515,3 +515,55 @@ def test_a_request_the_other_starts_miss_is_planned_with_a_wider_screen(variant_
     assert np.linalg.norm(end_effector_at_t_f(model, tr) - np.asarray(s.target)) < 1e-3
     assert within_joint_limits(model, tr.q_arm)
     assert np.abs(tr.tau_rw).max() <= s.tau_max * (1 + 1e-6)
+
+
+def test_an_attempt_that_breaks_several_constraints_is_refused_naming_each(model, tmp_path):
+    """The answer for an attempt that breaks several constraints names every one, each with
+    its own remedy, none said to be enough (a remedy for one alone, "raise the torque limit",
+    may give no plan). The attempt: the paper's C4 initial guess with its rates tripled. What
+    it breaks is found from the exported CSV alone: the wheel torque from the wheel rates'
+    differences, the joint limits, coal on the project's meshes placed by Pinocchio, the end
+    effector at t_f from the joint angles and the fixed centre of mass, the CSV's final
+    end-effector velocity."""
+    from dmc.export import save_plan
+    from dmc.metrics import plan_metrics
+    from dmc.planner.problem import build_problem
+    from dmc.planner.solve import PlanResult, SolverReport, check_feasible, dense_clearance
+
+    s = PAPER_SCENARIO.with_(case="C4")
+    prob = build_problem(model, s)
+    x = 3.0 * prob.x0
+    dense = dense_clearance(prob, x)
+    traj = prob.trajectory(x, dense.at_anchors)
+    metrics = plan_metrics(model, s, traj, dense)
+    report = SolverReport(False, 9, "Iteration limit reached", 1, 1, 1, 0.0, 0.0, 0.0, False)
+    with pytest.raises(InfeasiblePlanError) as exc:
+        check_feasible(prob, traj, metrics, report, x)
+    err = exc.value
+
+    attempt = PlanResult(s, traj, metrics, report, x, prob.pivots, prob.x0, None, None)
+    rows = _rows(save_plan(tmp_path / "attempt.csv", attempt))
+    t = np.array([r["t"] for r in rows])
+    dq_rw = np.array([[r[f"rw_dq{i}"] for i in (1, 2, 3)] for r in rows])
+    q_arm = np.array([[r[f"arm_q{i}"] for i in range(1, 8)] for r in rows])
+    tau = np.abs(model.wheel_spin_inertia * np.diff(dq_rw, axis=0) / np.diff(t)[:, None]).max()
+    d, _, _ = outside_min_clearance(tmp_path / "attempt.csv", s)
+    miss = float(np.linalg.norm(end_effector_at_t_f(model, traj) - np.asarray(s.target)))
+    v_miss = float(
+        np.linalg.norm([rows[-1][f"ee_v{a}"] - v for a, v in zip("xyz", s.v_final, strict=True)])
+    )
+    outside = {  # broken by the outside checks, each well beyond its tolerance
+        "wheel_torque": tau > 1.01 * s.tau_max,
+        "joint_limits": not within_joint_limits(model, q_arm, tol=1e-3),
+        "collision": d < s.clearance - 1e-2,
+        "reach": miss > 1e-2,
+        "final_velocity": v_miss > 1e-3,
+    }
+    assert all(outside.values()), outside
+    assert err.broken == tuple(outside)  # all, in the order of the checks
+    assert err.constraint == "wheel_torque"  # the first of them
+    text = str(err)
+    assert text.startswith("the closest plan found breaks 5 constraints: the wheel torque")
+    assert "(raise the limit or the final time)" in text and "too low" not in text
+    assert "(move the grasp point, lower the clearance or try another case)" in text
+    assert "mm from the target" in text and "misses the requested one" in text

@@ -259,9 +259,14 @@ def test_unreachable_target(model):
 
 
 def test_torque_limit_too_low(model):
-    with pytest.raises(InfeasiblePlanError, match="too low for t_f") as exc:
+    """A hundredth of the paper's torque limit: the closest plan found keeps near the limit
+    and still ends far from the grasp point; the answer names the torque first, with its
+    remedy, and the rest it breaks."""
+    with pytest.raises(InfeasiblePlanError, match=r"the wheel torque reaches \S+ N m") as exc:
         plan(model, PAPER_SCENARIO.with_(tau_max=0.002))
     assert exc.value.constraint == "wheel_torque"
+    assert exc.value.broken[0] == "wheel_torque" and "reach" in exc.value.broken
+    assert "(raise the limit or the final time)" in str(exc.value)
     assert exc.value.report is not None and exc.value.report.iterations > 0
 
 

@@ -56,6 +56,10 @@ class InfeasiblePlanError(PlanningError):
             next attempt at a nearby request (the dashboard's live re-planning uses it).
         hessian: the optimizer's packed Hessian factor at x (``dmc.planner.sqp``), or
             ``None``.
+        broken: every constraint the best attempt breaks, in the order the planner checks
+            them (torque, joint limits, singularity, joint and wheel speeds, collision, reach,
+            final velocity, orientation); ``constraint`` is the one broken most relative to
+            its own scale.
     """
 
     def __init__(
@@ -71,6 +75,7 @@ class InfeasiblePlanError(PlanningError):
         self.violation = float(violation)
         self.x = x
         self.hessian: Any = None
+        self.broken: tuple[str, ...] = (constraint,)
 
 
 class CancelledError(DmcError):

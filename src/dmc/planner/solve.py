@@ -284,7 +284,7 @@ def solve(
             if (
                 x is None
                 or prob.case == "C1"
-                or exc.constraint == "singularity"  # a finer grid would step over it too
+                or exc.broken[0] == "singularity"  # a finer grid would step over it too
                 or steps >= MAX_OPT_REFINED
                 or _sampled_violation(prob.evaluate(x)) > PREVIEW_TOL
             ):
@@ -293,7 +293,7 @@ def solve(
             if err <= MODEL_TOL:
                 raise
             if (
-                exc.constraint in FINAL_STATE
+                all(b in FINAL_STATE for b in exc.broken)
                 and corrected < MAX_CORRECTIONS
                 and err <= CORRECTABLE_RAD
             ):
@@ -518,35 +518,72 @@ def check_feasible(
     report: SolverReport,
     x: NDArray | None = None,
 ) -> None:
-    """Raise :class:`InfeasiblePlanError` naming the first constraint the trajectory breaks
+    """Raise :class:`InfeasiblePlanError` naming every constraint the trajectory breaks
     (``m.min_clearance_*`` from the dense check). Given the plan's ``x``, also along its
     converged motion (``Problem.fine_motion``, which includes the samples): the arm's speed
     limits between the samples, and C3's basic solution clear of its singular
-    configurations."""
+    configurations.
+
+    The error's ``constraint`` and ``violation`` are the first broken constraint's, in the
+    order of ``InfeasiblePlanError.broken``. One broken constraint is named with its remedy;
+    several (a run that ended before converging, say) are listed each with its own, none
+    said to be enough: a remedy for one alone (raise the torque limit, say) may give no plan."""
+    broken = _broken(problem, traj, m, x)
+    if not broken:
+        return
+    hint = "" if report.success else f" (solver: {report.message.strip()})"
+    first = broken[0]
+    if len(broken) == 1:
+        message = f"{first.what}; {first.remedy}" if first.remedy else first.what
+    else:
+        message = f"the closest plan found breaks {len(broken)} constraints: " + "; ".join(
+            (b.what if b.listed is None else b.listed) + (f" ({b.remedy})" if b.remedy else "")
+            for b in broken
+        )
+    exc = InfeasiblePlanError(first.constraint, first.violation, message + hint, report)
+    exc.broken = tuple(b.constraint for b in broken)
+    raise exc
+
+
+class _Broken(NamedTuple):
+    """One constraint a trajectory breaks (see :func:`_broken`)."""
+
+    constraint: str
+    violation: float  # in the constraint's SI unit
+    what: str  # what is broken
+    remedy: str  # or ''
+    listed: str | None  # how it reads among others (None: as ``what``)
+
+
+def _broken(problem: Problem, traj: Trajectory, m: Metrics, x: NDArray | None) -> list[_Broken]:
+    """Every constraint the trajectory breaks, in the order :func:`check_feasible` checks
+    them."""
     s, model = problem.scenario, problem.model
+    out: list[_Broken] = []
     lo, hi = model.q_lower[model.arm], model.q_upper[model.arm]
     over = np.maximum(traj.q_arm - hi, lo - traj.q_arm)  # > 0 outside
     k = int(np.argmax(over.max(axis=0)))
     joint_excess = float(over[:, k].max())
     tau_excess = m.max_abs_tau_Nm - s.tau_max
-    hint = "" if report.success else f" (solver: {report.message.strip()})"
     if tau_excess > TAU_RTOL * s.tau_max:
-        raise InfeasiblePlanError(
+        out.append(_Broken(
             "wheel_torque",
             tau_excess,
             f"wheel torque limit {s.tau_max:g} N m is too low for t_f = {s.t_f:g} s: the closest "
-            f"plan found needs {m.max_abs_tau_Nm:.4g} N m (over by {tau_excess:.3g} N m); raise "
-            f"the limit or the final time{hint}",
-            report,
-        )
+            f"plan found needs {m.max_abs_tau_Nm:.4g} N m (over by {tau_excess:.3g} N m)",
+            "raise the limit or the final time",
+            f"the wheel torque reaches {m.max_abs_tau_Nm:.4g} N m, over its limit by "
+            f"{tau_excess:.3g} N m",
+        ))  # fmt: skip
     if joint_excess > JOINT_TOL:
-        raise InfeasiblePlanError(
+        out.append(_Broken(
             "joint_limits",
             joint_excess,
             f"arm_joint{k + 1} leaves its limits [{np.degrees(lo[k]):.1f}, {np.degrees(hi[k]):.1f}]"
-            f" deg by {np.degrees(joint_excess):.3g} deg{hint}",
-            report,
-        )
+            f" deg by {np.degrees(joint_excess):.3g} deg",
+            "",
+            None,
+        ))  # fmt: skip
     if problem.pivots is not None and x is not None:
         t, ratio = problem.pivot_determinants(x)
         k = int(np.argmin(ratio))
@@ -557,16 +594,17 @@ def check_feasible(
                 if ratio[-1] <= 0
                 else ""
             )
-            raise InfeasiblePlanError(
+            out.append(_Broken(
                 "singularity",
                 float(SINGULAR_TOL - ratio[k]),
                 f"near t = {t[k]:.1f} s the three moving joints {joints} can no longer take the "
                 f"wheels' momentum: the determinant of their columns of H̃_bm "
                 f"{'changes sign' if ratio[k] <= 0 else 'falls to ' + f'{ratio[k]:.2g}'} "
                 f"(relative to t_0), and eq. (3)'s basic solution turns them without bound "
-                f"there{across}; move the grasp point or use C1, C2 or C4{hint}",
-                report,
-            )
+                f"there{across}",
+                "move the grasp point or use C1, C2 or C4",
+                None,
+            ))  # fmt: skip
     fine = traj.dq_arm if x is None else problem.fine_arm_rates(x)
     for what, rates, limit in (
         ("arm_joint", fine, model.dq_max[model.arm]),
@@ -586,13 +624,14 @@ def check_feasible(
                 if at_samples
                 else "raise the final time"
             )
-            raise InfeasiblePlanError(
+            out.append(_Broken(
                 "joint_velocity" if what == "arm_joint" else "wheel_speed",
                 excess,
                 f"{what}{k + 1} turns at {np.abs(rates[:, k]).max():.4g} rad/s, over its speed "
-                f"limit {limit[k]:g} rad/s by {excess:.3g} rad/s; {advice}{hint}",
-                report,
-            )
+                f"limit {limit[k]:g} rad/s by {excess:.3g} rad/s",
+                advice,
+                None,
+            ))  # fmt: skip
     if s.avoid_collisions and m.min_clearance_m < s.clearance - CLEARANCE_TOL:
         a, b = m.min_clearance_pair
         short = s.clearance - m.min_clearance_m
@@ -601,42 +640,46 @@ def check_feasible(
             if m.min_clearance_m < 0
             else f"come within {m.min_clearance_m:.3f} m of each other"
         )
-        raise InfeasiblePlanError(
+        out.append(_Broken(
             "collision",
             short,
             f"{a} and {b} {how} at t = {m.min_clearance_t_s:.1f} s (clearance "
-            f"{s.clearance:g} m, short by {short:.3f} m): move the grasp point, lower the "
-            f"clearance or try another case{hint}",
-            report,
-        )
+            f"{s.clearance:g} m, short by {short:.3f} m)",
+            "move the grasp point, lower the clearance or try another case",
+            None,
+        ))  # fmt: skip
     if m.final_position_error_m > POS_TOL:
-        raise InfeasiblePlanError(
+        out.append(_Broken(
             "reach",
             m.final_position_error_m,
             f"the end effector ends {m.final_position_error_m * 1e3:.3g} mm from the target "
-            f"(tolerance {POS_TOL * 1e3:g} mm){hint}",
-            report,
-        )
+            f"(tolerance {POS_TOL * 1e3:g} mm)",
+            "",
+            None,
+        ))  # fmt: skip
     if m.final_velocity_error_mps > VEL_TOL:
-        raise InfeasiblePlanError(
+        out.append(_Broken(
             "final_velocity",
             m.final_velocity_error_mps,
             f"the final end-effector velocity misses the requested one by "
-            f"{m.final_velocity_error_mps:.3g} m/s (tolerance {VEL_TOL:g} m/s){hint}",
-            report,
-        )
+            f"{m.final_velocity_error_mps:.3g} m/s (tolerance {VEL_TOL:g} m/s)",
+            "",
+            None,
+        ))  # fmt: skip
     if s.match_orientation and (
         m.capture_axis_error_deg > AXIS_TOL_DEG or m.capture_rel_angular_speed_radps > ANG_RATE_TOL
     ):
-        raise InfeasiblePlanError(
+        out.append(_Broken(
             "orientation",
             m.capture_axis_error_deg,
             f"at t_f the gripper's approach axis is {m.capture_axis_error_deg:.3g} deg from the "
             f"fixture's (tolerance {AXIS_TOL_DEG:g} deg) and it turns "
             f"{m.capture_rel_angular_speed_radps:.3g} rad/s relative to the target (tolerance "
-            f"{ANG_RATE_TOL:g} rad/s){hint}",
-            report,
-        )
+            f"{ANG_RATE_TOL:g} rad/s)",
+            "",
+            None,
+        ))  # fmt: skip
+    return out
 
 
 @one_blas_thread
@@ -748,13 +791,15 @@ def plan(
                     tried.append(listed)
             else:
                 return _noted(res, f"by {how} (none found from {', '.join(tried)})")
-    raise InfeasiblePlanError(
+    answer = InfeasiblePlanError(
         first.constraint,
         first.violation,
         f"{first} (starts tried: {', '.join(tried)})",
         first.report,
         first.x,
     )
+    answer.broken = first.broken
+    raise answer
 
 
 def _noted(res: PlanResult, note: str) -> PlanResult:
