@@ -58,8 +58,8 @@ class InfeasiblePlanError(PlanningError):
             ``None``.
         broken: every constraint the best attempt breaks, in the order the planner checks
             them (torque, joint limits, singularity, joint and wheel speeds, collision, reach,
-            final velocity, orientation); ``constraint`` is the one broken most relative to
-            its own scale.
+            final velocity, orientation); ``constraint`` and ``violation`` are the first's,
+            and the message lists them all, each with its own remedy.
     """
 
     def __init__(
