@@ -8,11 +8,14 @@ offsets, drawn with ``--seed``, for every chaser and case): how many are planned
 and slowest time, the time all took, and which of ``plan``'s starts planned them.
 With ``--c3-targets``, also C3 cold at a grasp point of each chaser's that its three joints
 reach: the first, 0.7 m from the start, in 32 fixed directions, that C3 plans. With
-``--blind``, all of it without the collision constraints (the paper's problem: the same grasp
-points, chosen as those C1 plans with the clearance kept).
+``--warm-moves N``, also C1 and C2 warm re-solves after N moves (drawn with ``--seed``) from
+the cold plan at each chaser's own grasp point. With ``--blind``, all of it without the
+collision constraints (the paper's problem: the same grasp points, chosen as those C1 plans
+with the clearance kept).
 
     python benchmarks/bench_geometries.py [--repeats 3] [--cases C1 C2 C3 C4] [--nearby 0]
-                                          [--seed 1] [--c3-targets] [--blind]
+                                          [--seed 1] [--c3-targets] [--warm-moves 0]
+                                          [--blind]
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ def main() -> None:
     ap.add_argument("--nearby", type=int, default=0, help="cold solves at N nearby grasp points")
     ap.add_argument("--seed", type=int, default=1, help="the nearby grasp points' random draw")
     ap.add_argument("--c3-targets", action="store_true", help="C3 at grasp points it reaches")
+    ap.add_argument("--warm-moves", type=int, default=0, help="C1/C2 warm re-solves, N moves")
     ap.add_argument("--blind", action="store_true", help="without the collision constraints")
     a = ap.parse_args()
     folder = tempfile.mkdtemp(prefix="dmc-variants-")
@@ -92,6 +96,38 @@ def main() -> None:
         _nearby(robots, a.cases, a.nearby, a.seed)
     if a.c3_targets:
         _c3_targets(robots[1:], a.repeats)
+    if a.warm_moves:
+        _warm_moves(robots, [c for c in a.cases if c in ("C1", "C2")], a.warm_moves, a.seed)
+
+
+def _warm_moves(robots, cases: list[str], n: int, seed: int) -> None:
+    """Warm re-solves after n moves of the grasp point, each up to 2 cm along each axis from
+    the chaser's own and each from the cold plan there (as the dashboard re-plans after a
+    small change): the median and slowest time, the median iterations, how many planned."""
+    print(
+        f"\nwarm after {n} moves of up to 2 cm along each axis (seed {seed}): median [s] "
+        "(median iterations), slowest [s], planned"
+    )
+    print(f"{'chaser':26s} " + " ".join(f"{c:>26s}" for c in cases))
+    for name, model, s in robots:
+        cells = []
+        for case in cases:
+            rng = np.random.default_rng(seed)  # the same moves for every chaser and case
+            sc = s.with_(case=case)
+            start = plan(model, sc).warm_start
+            times, its = [], []
+            for _ in range(n):
+                moved = tuple(float(x) for x in np.array(sc.target) + rng.uniform(-0.02, 0.02, 3))
+                t0 = time.perf_counter()
+                try:
+                    res = plan(model, sc.with_(target=moved), warm_start=start)
+                    its.append(res.report.iterations)
+                except DmcError:
+                    pass
+                times.append(time.perf_counter() - t0)
+            it = f"({statistics.median(its):.0f})" if its else "(-)"
+            cells.append(f"{_median(times)} {it:>5s} {max(times):6.2f} {len(its):3d}")
+        print(f"{name:26s} " + " ".join(f"{c:>26s}" for c in cells), flush=True)
 
 
 def _c3_targets(robots, repeats: int) -> None:
