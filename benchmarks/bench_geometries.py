@@ -100,15 +100,22 @@ def main() -> None:
         _warm_moves(robots, [c for c in a.cases if c in ("C1", "C2")], a.warm_moves, a.seed)
 
 
+def _table_head(title: str, cases: list[str], width: int) -> None:
+    """A table's title after a blank line, and its header: the chaser, then each case."""
+    print(f"\n{title}")
+    print(f"{'chaser':26s} " + " ".join(f"{c:>{width}s}" for c in cases))
+
+
 def _warm_moves(robots, cases: list[str], n: int, seed: int) -> None:
     """Warm re-solves after n moves of the grasp point, each up to 2 cm along each axis from
     the chaser's own and each from the cold plan there (as the dashboard re-plans after a
     small change): the median and slowest time, the median iterations, how many planned."""
-    print(
-        f"\nwarm after {n} moves of up to 2 cm along each axis (seed {seed}): median [s] "
-        "(median iterations), slowest [s], planned"
+    _table_head(
+        f"warm after {n} moves of up to 2 cm along each axis (seed {seed}): median [s] "
+        "(median iterations), slowest [s], planned",
+        cases,
+        26,
     )
-    print(f"{'chaser':26s} " + " ".join(f"{c:>26s}" for c in cases))
     for name, model, s in robots:
         cells = []
         for case in cases:
@@ -162,11 +169,12 @@ def _nearby(robots, cases: list[str], n: int, seed: int) -> None:
     offsets = np.random.default_rng(seed).uniform(-0.02, 0.02, (n, 3))
     total = {c: [0.0, 0, 0] for c in cases}  # seconds, planned, requests
     starts: dict[str, Counter[str]] = {c: Counter() for c in cases}  # which start planned
-    print(
-        f"\ncold at {n} grasp points within 2 cm along each axis: planned / {n}, "
-        "median [s] (all), slowest [s]"
+    _table_head(
+        f"cold at {n} grasp points within 2 cm along each axis: planned / {n}, "
+        "median [s] (all), slowest [s]",
+        cases,
+        20,
     )
-    print(f"{'chaser':26s} " + " ".join(f"{c:>20s}" for c in cases))
     for name, model, s in robots:
         cells = []
         for case in cases:
