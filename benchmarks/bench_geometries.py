@@ -77,7 +77,7 @@ def main() -> None:
                 its.append(res.report.iterations)
                 if case not in ("C1", "C2"):
                     continue
-                moved = tuple(float(x) for x in np.array(sc.target) + rng.uniform(-0.02, 0.02, 3))
+                moved = _moved(sc, rng.uniform(-0.02, 0.02, 3))
                 t0 = time.perf_counter()
                 try:
                     plan(model, sc.with_(target=moved), warm_start=res.warm_start)
@@ -100,6 +100,12 @@ def main() -> None:
         _warm_moves(robots, [c for c in a.cases if c in ("C1", "C2")], a.warm_moves, a.seed)
 
 
+def _moved(s, offset) -> tuple[float, float, float]:
+    """Scenario ``s``'s grasp point moved by ``offset`` (3,) [m]."""
+    x, y, z = (float(v) for v in np.array(s.target) + offset)
+    return x, y, z
+
+
 def _table_head(title: str, cases: list[str], width: int) -> None:
     """A table's title after a blank line, and its header: the chaser, then each case."""
     print(f"\n{title}")
@@ -116,18 +122,17 @@ def _warm_moves(robots, cases: list[str], n: int, seed: int) -> None:
         cases,
         26,
     )
+    offsets = np.random.default_rng(seed).uniform(-0.02, 0.02, (n, 3))  # for every chaser, case
     for name, model, s in robots:
         cells = []
         for case in cases:
-            rng = np.random.default_rng(seed)  # the same moves for every chaser and case
             sc = s.with_(case=case)
             start = plan(model, sc).warm_start
             times, its = [], []
-            for _ in range(n):
-                moved = tuple(float(x) for x in np.array(sc.target) + rng.uniform(-0.02, 0.02, 3))
+            for off in offsets:
                 t0 = time.perf_counter()
                 try:
-                    res = plan(model, sc.with_(target=moved), warm_start=start)
+                    res = plan(model, sc.with_(target=_moved(sc, off)), warm_start=start)
                     its.append(res.report.iterations)
                 except DmcError:
                     pass
@@ -180,7 +185,7 @@ def _nearby(robots, cases: list[str], n: int, seed: int) -> None:
         for case in cases:
             times, planned = [], 0
             for off in offsets:
-                sc = s.with_(case=case, target=tuple(float(x) for x in np.array(s.target) + off))
+                sc = s.with_(case=case, target=_moved(s, off))
                 t0 = time.perf_counter()
                 try:
                     res = plan(model, sc)

@@ -69,13 +69,14 @@ class InfeasiblePlanError(PlanningError):
         message: str,
         report: Any = None,
         x: Any = None,
+        broken: tuple[str, ...] | None = None,
     ):
         super().__init__(message, report)
         self.constraint = constraint
         self.violation = float(violation)
         self.x = x
         self.hessian: Any = None
-        self.broken: tuple[str, ...] = (constraint,)
+        self.broken: tuple[str, ...] = broken or (constraint,)
 
 
 class CancelledError(DmcError):

@@ -284,7 +284,7 @@ def solve(
             if (
                 x is None
                 or prob.case == "C1"
-                or exc.broken[0] == "singularity"  # a finer grid would step over it too
+                or exc.constraint == "singularity"  # a finer grid would step over it too
                 or steps >= MAX_OPT_REFINED
                 or _sampled_violation(prob.evaluate(x)) > PREVIEW_TOL
             ):
@@ -540,9 +540,13 @@ def check_feasible(
             (b.what if b.listed is None else b.listed) + (f" ({b.remedy})" if b.remedy else "")
             for b in broken
         )
-    exc = InfeasiblePlanError(first.constraint, first.violation, message + hint, report)
-    exc.broken = tuple(b.constraint for b in broken)
-    raise exc
+    raise InfeasiblePlanError(
+        first.constraint,
+        first.violation,
+        message + hint,
+        report,
+        broken=tuple(b.constraint for b in broken),
+    )
 
 
 class _Broken(NamedTuple):
@@ -754,7 +758,7 @@ def plan(
         except InfeasiblePlanError:
             tried.append(START_NAMES[other])
         else:
-            return _noted(res, f"by {START_NAMES[other]} (none found from {', '.join(tried)})")
+            return _found_by(res, START_NAMES[other], tried)
     if first.report is not None:
         # the case's own start again (its x0 and reaching configuration, not searched anew):
         # - WIDE: the clearance constrained from the start wherever the start's motion comes
@@ -790,16 +794,20 @@ def plan(
                 if listed is not None:
                     tried.append(listed)
             else:
-                return _noted(res, f"by {how} (none found from {', '.join(tried)})")
-    answer = InfeasiblePlanError(
+                return _found_by(res, how, tried)
+    raise InfeasiblePlanError(
         first.constraint,
         first.violation,
         f"{first} (starts tried: {', '.join(tried)})",
         first.report,
         first.x,
+        first.broken,
     )
-    answer.broken = first.broken
-    raise answer
+
+
+def _found_by(res: PlanResult, how: str, tried: list[str]) -> PlanResult:
+    """``res`` noted as found by the start ``how`` after none was from those ``tried``."""
+    return _noted(res, f"by {how} (none found from {', '.join(tried)})")
 
 
 def _noted(res: PlanResult, note: str) -> PlanResult:
