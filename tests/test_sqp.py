@@ -477,6 +477,44 @@ def test_a_run_whose_relaxed_qps_stall_restores_feasibility_first(monkeypatch, x
     assert not sqp.run_sqp(f, g, eq, ineq, np.array(x0), bounds, 200, 1e-10).success
 
 
+def test_a_run_whose_consistent_qps_creep_restores_feasibility_first(monkeypatch):
+    """min 0.185 x0 + x0²/2 - 3.273 x1 on 0.353 x0 + 2.277 sin(4.95 x1) + 1.305 x1² = -1.868
+    in |x| <= 3, from (-0.229, -1.808): the row curves within a fraction of each QP step
+    (its x1-slope changes sign every 0.63), so the line search cuts three consistent steps in
+    a row to a few percent while the violation stays near 2.7 (CREEP_STEPS). Without the
+    trigger the run goes on to the bound x0 = -3, where no x1 is feasible, and ends there
+    locally infeasible (status 4) after its restorations; with it, the restoration after
+    those three steps finds the row, and the run converges to a point that is feasible and
+    meets the KKT conditions (checked by a linear programme of its own)."""
+    a, b, w, d, e, p, q = 0.353, 2.277, 4.95, 1.305, -1.868, 0.185, -3.273
+    f = lambda x: float(p * x[0] + 0.5 * x[0] ** 2 + q * x[1])  # noqa: E731
+    g = lambda x: np.array([p + x[0], q])  # noqa: E731
+    eq = (
+        lambda x: np.array([a * x[0] + b * np.sin(w * x[1]) + d * x[1] ** 2 - e]),
+        lambda x: np.array([[a, b * w * np.cos(w * x[1]) + 2.0 * d * x[1]]]),
+    )
+    ineq = (lambda x: np.zeros(0), lambda x: np.zeros((0, 2)))
+    x0, bounds = np.array([-0.229, -1.808]), [(-3.0, 3.0)] * 2
+    crept: list = []
+    real = sqp._creeping
+
+    def spy(h4, trials, theta0, theta1):
+        crept.append(real(h4, trials, theta0, theta1))
+        return crept[-1]
+
+    monkeypatch.setattr(sqp, "_creeping", spy)
+    restored = _count_restorations(monkeypatch, lambda: len(crept))
+    res = sqp.run_sqp(f, g, eq, ineq, x0, bounds, 200, 1e-12)
+    assert res.success and abs(eq[0](res.x)[0]) < 1e-8
+    assert _kkt_residual(g, eq, ineq, res.x, bounds) < 1e-6
+    # the first restoration came after CREEP_STEPS creeping iterations in a row
+    assert restored[0] >= sqp.CREEP_STEPS and all(crept[restored[0] - sqp.CREEP_STEPS :][:3])
+    monkeypatch.setattr(sqp, "CREEP_STEPS", 10**9)
+    bare = sqp.run_sqp(f, g, eq, ineq, x0, bounds, 200, 1e-12)
+    assert bare.status == 4 and not bare.success
+    assert bare.x[0] == pytest.approx(-3.0) and abs(eq[0](bare.x)[0]) > 1.0
+
+
 def test_a_run_that_stalls_after_every_restoration_ends_there_locally_infeasible(monkeypatch):
     """min -x1 with x0 >= 1 and x0 <= 0: no point is feasible, every linearization is
     inconsistent, and the relaxed QPs step along x1 only (the merit function falls with f).

@@ -13,8 +13,9 @@ Each QP is solved over a working set of its rows (``WORKING_ROWS``), grown by th
 step breaks: the QP's own solution, with DAQP's setup on a few hundred rows instead of
 thousands. A run whose relaxed QPs stall (see below) restores feasibility first, by
 Levenberg-Marquardt on the violation alone (``STALL_XI``), as filter SQP methods do
-(Fletcher and Leyffer 2002), and ends when it stalls again after its last restoration
-(locally infeasible: the planner tries its next start).
+(Fletcher and Leyffer 2002), and so does a run whose consistent QPs creep, their steps cut
+by the line search while the violation stays (``CREEP_STEPS``); a run ends when it stalls
+again after its last restoration (locally infeasible: the planner tries its next start).
 
 Three changes to B and its steps fit it to the planner's flat, curved valleys
 (``SKIP_NEGATIVE_CURVATURE``, ``FRESH_WHEN_CONSISTENT``, ``STEP_MEMORY``). Everything else is
@@ -177,6 +178,31 @@ SKIP_NEGATIVE_CURVATURE = True
 FRESH_WHEN_CONSISTENT = True
 STEP_MEMORY = True
 RADIUS_MIN = 1e-3  # the step memory's smallest radius (scaled variables)
+#: A run also restores feasibility first (as after STALL_STEPS relaxed QPs) when its consistent
+#: QPs creep: CREEP_STEPS iterations in a row whose step the line search cut at least twice
+#: (CREEP_TRIALS trials: to at most a tenth of the QP's, often a hundredth), from an iterate
+#: further than CREEP_THETA from feasibility (in row units), and which lowered the violation
+#: by less than 1 - CREEP_GAIN. There the rows curve away from their linearization within a
+#: fraction of the step: the QP's step keeps paying for a violation it does not remove, and
+#: the run climbs the objective without coming nearer to feasibility, which a filter method's
+#: tiny trust region would hand to its restoration phase. Traced on short_arm_tilted's own C2
+#: from the case's start: iterations 29-200 took steps of ~2e-3 at 4-5 trials each, the
+#: violation 1.2 -> 0.93, the path 2.9 -> 4.1 m, and the run ended at the iteration limit
+#: with no plan (the flyable C1 path's start then planned it, 2.6 s in all). With the
+#: trigger it plans from the case's own start: 121 iterations, 0.9 s, 1.47 m (1.45 m from the
+#: flyable start). C2 cold at 96 grasp points (each chaser's own and 23 within 2 cm along each
+#: axis, ``bench_geometries.py --cases C2 --repeats 1 --nearby 23 --seed 11``): the same 95
+#: planned, 13,468 -> 11,973 iterations in all (corner_mount 4,837 -> 3,637), 110 -> 102 s;
+#: C2 warm after 40 moves of up to 2 cm on each chaser: corner_mount 3,215 -> 2,641
+#: iterations, 26 -> 22 s, its paths 43.4 -> 40.7 m in all (a warm run that had climbed to a
+#: 2.7 m path finds 1.1 m), short_arm_tilted 1,672 -> 1,412 iterations, 29 -> 22 s; C1 and
+#: C4 at the 96 requests take the same iterations (2,301 and 3,043). Five iterations in a row
+#: instead of three: 12,353 in all; a single cut instead of two: 11,786, but 49 s instead of
+#: 40 s on short_arm_tilted.
+CREEP_STEPS = 3
+CREEP_TRIALS = 3
+CREEP_THETA = 1e-2
+CREEP_GAIN = 0.9
 
 
 def run_sqp(
@@ -225,7 +251,7 @@ def run_sqp(
     B = _start_matrix(hessian, n)
     mu = np.zeros(m)
     resets, nit, status = 0, 0, 9
-    stalled = restorations = 0
+    stalled = restorations = creep = 0
     f0 = f
     relaxed = False  # a QP of this run has been relaxed since B was last reset
     radius = np.inf  # the step memory (see STEP_MEMORY)
@@ -265,13 +291,14 @@ def run_sqp(
             if not isinstance(boxed, int) and boxed[2] == 1.0:
                 s, lam, h4 = boxed
         stalled = stalled + 1 if h4 < STALL_XI else 0
-        if stalled >= STALL_STEPS:
-            # the relaxed QPs keep taking a sliver of their step: restore feasibility first
+        if stalled >= STALL_STEPS or creep >= CREEP_STEPS:
+            # the relaxed QPs keep taking a sliver of their step, or the consistent ones creep
+            # (CREEP_STEPS): restore feasibility first
             if restorations >= MAX_RESTORATIONS:
                 status = 4  # stalled again after every restoration: locally infeasible
                 break
             restorations += 1
-            stalled = 0
+            stalled = creep = 0
             point, steps, evals, go_on = _restore(
                 values, jacobians, (x, f, c, g, A), meq, lo, hi, maxiter - nit, callback
             )
@@ -335,6 +362,7 @@ def run_sqp(
                         break
             alpha = max(h3 / (2.0 * (h3 - dmerit)), ALPHA_MIN)
             h3, s = alpha * h3, alpha * s
+        creep = creep + 1 if _creeping(h4, trials, theta0, float((viol / units).sum())) else 0
         if STEP_MEMORY and h4 == 1.0:
             reach = float(np.abs(s).max())
             if trials > 1:  # the line search shortened the step: remember how far it went
@@ -482,6 +510,14 @@ def _second_order_correction(
         return None
     d = np.linalg.lstsq(A[rows], -c_trial[rows], rcond=1e-10)[0]
     return np.clip(x_trial + d, lo, hi) - x_trial
+
+
+def _creeping(h4: float, trials: int, theta0: float, theta1: float) -> bool:
+    """Whether an iteration crept (``CREEP_STEPS``): a consistent QP (``h4`` = 1 - ξ = 1)
+    whose step took ``trials`` >= CREEP_TRIALS line-search trials, from a violation
+    ``theta0`` > CREEP_THETA to ``theta1`` > CREEP_GAIN theta0 (both in row units)."""
+    far = theta0 > CREEP_THETA
+    return h4 == 1.0 and trials >= CREEP_TRIALS and far and theta1 > CREEP_GAIN * theta0
 
 
 def _shortfalls(c: Array, meq: int) -> Array:
