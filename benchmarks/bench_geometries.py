@@ -5,7 +5,8 @@ C1-C4 and warm re-solves of C1 and C2 after moving the grasp point by up to 2 cm
 axis (uniform in a 4 cm cube: up to 3.5 cm away); medians. With ``--nearby N``, also cold
 solves at N other grasp points within 2 cm along each axis of each chaser's (the same N
 offsets, drawn with ``--seed``, for every chaser and case): how many are planned, the median
-and slowest time, the time all took, and which of ``plan``'s starts planned them.
+and slowest time, the time and the optimizer iterations all took (every run of every start),
+and which of ``plan``'s starts planned them.
 With ``--c3-targets``, also C3 cold at a grasp point of each chaser's that its three joints
 reach: the first, 0.7 m from the start, in 32 fixed directions, that C3 plans. With
 ``--warm-moves N``, also C1 and C2 warm re-solves after N moves (drawn with ``--seed``) from
@@ -22,9 +23,12 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import tempfile
 import time
 from collections import Counter
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -172,7 +176,7 @@ def _nearby(robots, cases: list[str], n: int, seed: int) -> None:
     for all; for n = 11 and seed 1, 1.4-2.5 cm away, median 2.0 cm; for n = 23 and seed 11,
     0.7-2.9 cm, median 2.1 cm), and the time all of them took, per case."""
     offsets = np.random.default_rng(seed).uniform(-0.02, 0.02, (n, 3))
-    total = {c: [0.0, 0, 0] for c in cases}  # seconds, planned, requests
+    total = {c: [0.0, 0, 0, 0] for c in cases}  # seconds, planned, requests, iterations
     starts: dict[str, Counter[str]] = {c: Counter() for c in cases}  # which start planned
     _table_head(
         f"cold at {n} grasp points within 2 cm along each axis: planned / {n}, "
@@ -187,22 +191,53 @@ def _nearby(robots, cases: list[str], n: int, seed: int) -> None:
             for off in offsets:
                 sc = s.with_(case=case, target=_moved(s, off))
                 t0 = time.perf_counter()
-                try:
-                    res = plan(model, sc)
-                    planned += 1
-                    starts[case][_start_of(res.report.message)] += 1
-                except DmcError:
-                    pass
+                with _iterations_counted() as its:
+                    try:
+                        res = plan(model, sc)
+                        planned += 1
+                        starts[case][_start_of(res.report.message)] += 1
+                    except DmcError:
+                        pass
                 times.append(time.perf_counter() - t0)
+                total[case][3] += its[0]
             cells.append(f"{planned:2d} {statistics.median(times):6.3f} {max(times):7.2f}")
             total[case][0] += sum(times)
             total[case][1] += planned
             total[case][2] += len(times)
         print(f"{name:26s} " + " ".join(f"{c:>20s}" for c in cells), flush=True)
-    for case, (secs, planned, requests) in total.items():
-        print(f"{case}: {planned} of {requests} planned, {secs:.1f} s in all")
+    for case, (secs, n_planned, requests, iterations) in total.items():
+        print(
+            f"{case}: {n_planned:.0f} of {requests:.0f} planned, {secs:.1f} s in all, "
+            f"{iterations:.0f} iterations (every run of every start)"
+        )
         for how, count in starts[case].most_common():
             print(f"  {count:3d} by {how}")
+
+
+@contextmanager
+def _iterations_counted() -> Iterator[list[int]]:
+    """Within it, [the iterations of every optimizer run ``plan`` makes] (every start, also
+    those that find no plan, which a plan's report does not count): the solve module's two
+    optimizers wrapped while it lasts."""
+    solve_mod = sys.modules["dmc.planner.solve"]  # ``dmc.planner.solve`` is also the function
+    count = [0]
+    real = {k: getattr(solve_mod, k) for k in ("run_sqp", "run_scipy_slsqp")}
+
+    def counted(run):
+        def wrapper(*args, **kw):
+            res = run(*args, **kw)
+            count[0] += res.nit
+            return res
+
+        return wrapper
+
+    for k, run in real.items():
+        setattr(solve_mod, k, counted(run))
+    try:
+        yield count
+    finally:
+        for k, run in real.items():
+            setattr(solve_mod, k, run)
 
 
 def _start_of(message: str) -> str:
