@@ -127,6 +127,7 @@ def _warm_moves(robots, cases: list[str], n: int, seed: int) -> None:
         26,
     )
     offsets = np.random.default_rng(seed).uniform(-0.02, 0.02, (n, 3))  # for every chaser, case
+    every_run = dict.fromkeys(cases, 0)  # iterations of every run of every start
     for name, model, s in robots:
         cells = []
         for case in cases:
@@ -135,15 +136,19 @@ def _warm_moves(robots, cases: list[str], n: int, seed: int) -> None:
             times, its = [], []
             for off in offsets:
                 t0 = time.perf_counter()
-                try:
-                    res = plan(model, sc.with_(target=_moved(sc, off)), warm_start=start)
-                    its.append(res.report.iterations)
-                except DmcError:
-                    pass
+                with _iterations_counted() as count:
+                    try:
+                        res = plan(model, sc.with_(target=_moved(sc, off)), warm_start=start)
+                        its.append(res.report.iterations)
+                    except DmcError:
+                        pass
                 times.append(time.perf_counter() - t0)
+                every_run[case] += count[0]
             it = f"({statistics.median(its):.0f})" if its else "(-)"
             cells.append(f"{_median(times)} {it:>5s} {max(times):6.2f} {len(its):3d}")
         print(f"{name:26s} " + " ".join(f"{c:>26s}" for c in cells), flush=True)
+    for case, total in every_run.items():
+        print(f"{case}: {total} iterations in all (every run of every start)")
 
 
 def _c3_targets(robots, repeats: int) -> None:

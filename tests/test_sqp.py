@@ -508,7 +508,8 @@ def test_a_run_whose_consistent_qps_creep_restores_feasibility_first(monkeypatch
     assert res.success and abs(eq[0](res.x)[0]) < 1e-8
     assert _kkt_residual(g, eq, ineq, res.x, bounds) < 1e-6
     # the first restoration came after CREEP_STEPS creeping iterations in a row
-    assert restored[0] >= sqp.CREEP_STEPS and all(crept[restored[0] - sqp.CREEP_STEPS :][:3])
+    first = restored[0]
+    assert first >= sqp.CREEP_STEPS and all(crept[first - sqp.CREEP_STEPS : first])
     monkeypatch.setattr(sqp, "CREEP_STEPS", 10**9)
     bare = sqp.run_sqp(f, g, eq, ineq, x0, bounds, 200, 1e-12)
     assert bare.status == 4 and not bare.success

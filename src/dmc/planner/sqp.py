@@ -190,15 +190,16 @@ RADIUS_MIN = 1e-3  # the step memory's smallest radius (scaled variables)
 #: violation 1.2 -> 0.93, the path 2.9 -> 4.1 m, and the run ended at the iteration limit
 #: with no plan (the flyable C1 path's start then planned it, 2.6 s in all). With the
 #: trigger it plans from the case's own start: 121 iterations, 0.9 s, 1.47 m (1.45 m from the
-#: flyable start). C2 cold at 96 grasp points (each chaser's own and 23 within 2 cm along each
-#: axis, ``bench_geometries.py --cases C2 --repeats 1 --nearby 23 --seed 11``): the same 95
-#: planned, 13,468 -> 11,973 iterations in all (corner_mount 4,837 -> 3,637), 110 -> 102 s;
-#: C2 warm after 40 moves of up to 2 cm on each chaser: corner_mount 3,215 -> 2,641
-#: iterations, 26 -> 22 s, its paths 43.4 -> 40.7 m in all (a warm run that had climbed to a
-#: 2.7 m path finds 1.1 m), short_arm_tilted 1,672 -> 1,412 iterations, 29 -> 22 s; C1 and
-#: C4 at the 96 requests take the same iterations (2,301 and 3,043). Five iterations in a row
-#: instead of three: 12,353 in all; a single cut instead of two: 11,786, but 49 s instead of
-#: 40 s on short_arm_tilted.
+#: flyable start). Measured with ``bench_geometries.py``, back to back with the code before
+#: (iterations of every run of every start, which it prints): C2 cold, ``--cases C2 --repeats
+#: 1 --nearby 23 --seed 11``, 91 of 92 planned either way, 13,224 -> 11,902 iterations, 107 s
+#: either way; C2 warm, ``--cases C2 --repeats 1 --warm-moves 20`` with ``--seed 1`` and
+#: ``--seed 11``, 2,986 -> 2,322 and 2,873 -> 2,662 iterations (corner_mount's slowest move
+#: 10.3 -> 4.7 s), the same moves planned; C1 and C4, ``--nearby 23 --seed 11``, the same
+#: 2,214 and 2,943 iterations. On the 96 requests of the first with the four own grasp
+#: points (a local count): five iterations in a row instead of three, 12,353 iterations
+#: instead of 11,973; a single cut instead of two, 11,786, but 49 s instead of 40 s on
+#: short_arm_tilted.
 CREEP_STEPS = 3
 CREEP_TRIALS = 3
 CREEP_THETA = 1e-2
