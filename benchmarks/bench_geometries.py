@@ -29,6 +29,7 @@ import time
 from collections import Counter
 from collections.abc import Iterator
 from contextlib import contextmanager
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -71,23 +72,20 @@ def main() -> None:
             sc = s.with_(case=case)
             cold, warm, its = [], [], []
             for _ in range(a.repeats):
-                t0 = time.perf_counter()
-                try:
-                    res = plan(model, sc)
-                except DmcError as exc:
-                    notes.append(f"{name} {case} cold: {exc}")
+                c = _timed_plan(model, sc)
+                if c.res is None:
+                    notes.append(f"{name} {case} cold: {c.error}")
                     break
-                cold.append(time.perf_counter() - t0)
-                its.append(res.report.iterations)
+                cold.append(c.seconds)
+                its.append(c.res.report.iterations)
                 if case not in ("C1", "C2"):
                     continue
                 moved = _moved(sc, rng.uniform(-0.02, 0.02, 3))
-                t0 = time.perf_counter()
-                try:
-                    plan(model, sc.with_(target=moved), warm_start=res.warm_start)
-                    warm.append(time.perf_counter() - t0)
-                except DmcError as exc:
-                    notes.append(f"{name} {case} warm: {exc}")
+                w = _timed_plan(model, sc.with_(target=moved), c.res.warm_start)
+                if w.res is None:
+                    notes.append(f"{name} {case} warm: {w.error}")
+                else:
+                    warm.append(w.seconds)
             it = f"({statistics.median(its):.0f})" if its else ""
             cells.append(
                 f"{_median(cold)}/{_median(warm) if case in ('C1', 'C2') else '  -  '}{it}"
@@ -133,17 +131,10 @@ def _warm_moves(robots, cases: list[str], n: int, seed: int) -> None:
         for case in cases:
             sc = s.with_(case=case)
             start = plan(model, sc).warm_start
-            times, its = [], []
-            for off in offsets:
-                t0 = time.perf_counter()
-                with _iterations_counted() as count:
-                    try:
-                        res = plan(model, sc.with_(target=_moved(sc, off)), warm_start=start)
-                        its.append(res.report.iterations)
-                    except DmcError:
-                        pass
-                times.append(time.perf_counter() - t0)
-                every_run[case] += count[0]
+            runs = [_timed_plan(model, sc.with_(target=_moved(sc, off)), start) for off in offsets]
+            times = [r.seconds for r in runs]
+            its = [r.res.report.iterations for r in runs if r.res is not None]
+            every_run[case] += sum(r.iterations for r in runs)
             it = f"({statistics.median(its):.0f})" if its else "(-)"
             cells.append(f"{_median(times)} {it:>5s} {max(times):6.2f} {len(its):3d}")
         print(f"{name:26s} " + " ".join(f"{c:>26s}" for c in cells), flush=True)
@@ -181,7 +172,9 @@ def _nearby(robots, cases: list[str], n: int, seed: int) -> None:
     for all; for n = 11 and seed 1, 1.4-2.5 cm away, median 2.0 cm; for n = 23 and seed 11,
     0.7-2.9 cm, median 2.1 cm), and the time all of them took, per case."""
     offsets = np.random.default_rng(seed).uniform(-0.02, 0.02, (n, 3))
-    total = {c: [0.0, 0, 0, 0] for c in cases}  # seconds, planned, requests, iterations
+    seconds = dict.fromkeys(cases, 0.0)  # every request, per case
+    iterations = dict.fromkeys(cases, 0)  # of every run of every start
+    planned = dict.fromkeys(cases, 0)
     starts: dict[str, Counter[str]] = {c: Counter() for c in cases}  # which start planned
     _table_head(
         f"cold at {n} grasp points within 2 cm along each axis: planned / {n}, "
@@ -192,31 +185,46 @@ def _nearby(robots, cases: list[str], n: int, seed: int) -> None:
     for name, model, s in robots:
         cells = []
         for case in cases:
-            times, planned = [], 0
-            for off in offsets:
-                sc = s.with_(case=case, target=_moved(s, off))
-                t0 = time.perf_counter()
-                with _iterations_counted() as its:
-                    try:
-                        res = plan(model, sc)
-                        planned += 1
-                        starts[case][_start_of(res.report.message)] += 1
-                    except DmcError:
-                        pass
-                times.append(time.perf_counter() - t0)
-                total[case][3] += its[0]
-            cells.append(f"{planned:2d} {statistics.median(times):6.3f} {max(times):7.2f}")
-            total[case][0] += sum(times)
-            total[case][1] += planned
-            total[case][2] += len(times)
+            runs = [
+                _timed_plan(model, s.with_(case=case, target=_moved(s, off))) for off in offsets
+            ]
+            times = [r.seconds for r in runs]
+            found = [r.res for r in runs if r.res is not None]
+            starts[case].update(_start_of(res.report.message) for res in found)
+            cells.append(f"{len(found):2d} {statistics.median(times):6.3f} {max(times):7.2f}")
+            seconds[case] += sum(times)
+            planned[case] += len(found)
+            iterations[case] += sum(r.iterations for r in runs)
         print(f"{name:26s} " + " ".join(f"{c:>20s}" for c in cells), flush=True)
-    for case, (secs, n_planned, requests, iterations) in total.items():
+    for case in cases:
         print(
-            f"{case}: {n_planned:.0f} of {requests:.0f} planned, {secs:.1f} s in all, "
-            f"{iterations:.0f} iterations (every run of every start)"
+            f"{case}: {planned[case]} of {len(robots) * n} planned, {seconds[case]:.1f} s in "
+            f"all, {iterations[case]} iterations (every run of every start)"
         )
         for how, count in starts[case].most_common():
             print(f"  {count:3d} by {how}")
+
+
+class _Timed(NamedTuple):
+    """One request planned by :func:`_timed_plan`."""
+
+    res: Any  # the PlanResult, or None
+    error: DmcError | None
+    seconds: float
+    iterations: int  # of every optimizer run of every start
+
+
+def _timed_plan(model, scenario, warm_start=None) -> _Timed:
+    """``plan(model, scenario, warm_start)``, timed, with the iterations of every run it made
+    and the error it raised instead of its result if it found no plan."""
+    t0 = time.perf_counter()
+    res, error = None, None
+    with _iterations_counted() as count:
+        try:
+            res = plan(model, scenario, warm_start=warm_start)
+        except DmcError as exc:
+            error = exc
+    return _Timed(res, error, time.perf_counter() - t0, count[0])
 
 
 @contextmanager

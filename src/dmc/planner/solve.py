@@ -555,8 +555,8 @@ class _Broken(NamedTuple):
     constraint: str
     violation: float  # in the constraint's SI unit
     what: str  # what is broken
-    remedy: str  # or ''
-    listed: str | None  # how it reads among others (None: as ``what``)
+    remedy: str = ""  # none: ''
+    listed: str | None = None  # how it reads among others (None: as ``what``)
 
 
 def _broken(problem: Problem, traj: Trajectory, m: Metrics, x: NDArray | None) -> list[_Broken]:
@@ -585,8 +585,6 @@ def _broken(problem: Problem, traj: Trajectory, m: Metrics, x: NDArray | None) -
             joint_excess,
             f"arm_joint{k + 1} leaves its limits [{np.degrees(lo[k]):.1f}, {np.degrees(hi[k]):.1f}]"
             f" deg by {np.degrees(joint_excess):.3g} deg",
-            "",
-            None,
         ))  # fmt: skip
     if problem.pivots is not None and x is not None:
         t, ratio = problem.pivot_determinants(x)
@@ -607,7 +605,6 @@ def _broken(problem: Problem, traj: Trajectory, m: Metrics, x: NDArray | None) -
                 f"(relative to t_0), and eq. (3)'s basic solution turns them without bound "
                 f"there{across}",
                 "move the grasp point or use C1, C2 or C4",
-                None,
             ))  # fmt: skip
     fine = traj.dq_arm if x is None else problem.fine_arm_rates(x)
     for what, rates, limit in (
@@ -634,7 +631,6 @@ def _broken(problem: Problem, traj: Trajectory, m: Metrics, x: NDArray | None) -
                 f"{what}{k + 1} turns at {np.abs(rates[:, k]).max():.4g} rad/s, over its speed "
                 f"limit {limit[k]:g} rad/s by {excess:.3g} rad/s",
                 advice,
-                None,
             ))  # fmt: skip
     if s.avoid_collisions and m.min_clearance_m < s.clearance - CLEARANCE_TOL:
         a, b = m.min_clearance_pair
@@ -650,7 +646,6 @@ def _broken(problem: Problem, traj: Trajectory, m: Metrics, x: NDArray | None) -
             f"{a} and {b} {how} at t = {m.min_clearance_t_s:.1f} s (clearance "
             f"{s.clearance:g} m, short by {short:.3f} m)",
             "move the grasp point, lower the clearance or try another case",
-            None,
         ))  # fmt: skip
     if m.final_position_error_m > POS_TOL:
         out.append(_Broken(
@@ -658,8 +653,6 @@ def _broken(problem: Problem, traj: Trajectory, m: Metrics, x: NDArray | None) -
             m.final_position_error_m,
             f"the end effector ends {m.final_position_error_m * 1e3:.3g} mm from the target "
             f"(tolerance {POS_TOL * 1e3:g} mm)",
-            "",
-            None,
         ))  # fmt: skip
     if m.final_velocity_error_mps > VEL_TOL:
         out.append(_Broken(
@@ -667,8 +660,6 @@ def _broken(problem: Problem, traj: Trajectory, m: Metrics, x: NDArray | None) -
             m.final_velocity_error_mps,
             f"the final end-effector velocity misses the requested one by "
             f"{m.final_velocity_error_mps:.3g} m/s (tolerance {VEL_TOL:g} m/s)",
-            "",
-            None,
         ))  # fmt: skip
     if s.match_orientation and (
         m.capture_axis_error_deg > AXIS_TOL_DEG or m.capture_rel_angular_speed_radps > ANG_RATE_TOL
@@ -680,8 +671,6 @@ def _broken(problem: Problem, traj: Trajectory, m: Metrics, x: NDArray | None) -
             f"fixture's (tolerance {AXIS_TOL_DEG:g} deg) and it turns "
             f"{m.capture_rel_angular_speed_radps:.3g} rad/s relative to the target (tolerance "
             f"{ANG_RATE_TOL:g} rad/s)",
-            "",
-            None,
         ))  # fmt: skip
     return out
 

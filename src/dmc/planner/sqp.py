@@ -363,14 +363,15 @@ def run_sqp(
                         break
             alpha = max(h3 / (2.0 * (h3 - dmerit)), ALPHA_MIN)
             h3, s = alpha * h3, alpha * s
-        creep = creep + 1 if _creeping(h4, trials, theta0, float((viol / units).sum())) else 0
+        theta1 = float((viol / units).sum())  # the violation at the new iterate, in row units
+        creep = creep + 1 if _creeping(h4, trials, theta0, theta1) else 0
         if STEP_MEMORY and h4 == 1.0:
             reach = float(np.abs(s).max())
             if trials > 1:  # the line search shortened the step: remember how far it went
                 radius = max(reach, RADIUS_MIN)
             elif reach >= 0.9 * radius:  # a whole step as long as the memory: let it grow
                 radius *= 2.0
-        if (abs(f - f0) < acc or np.linalg.norm(s) < acc) and float((viol / units).sum()) < acc:
+        if (abs(f - f0) < acc or np.linalg.norm(s) < acc) and theta1 < acc:
             status = 0
             _call(callback, x)
             break
