@@ -323,6 +323,43 @@ def test_a_detour_finds_the_plan_the_straight_route_misses(variant_models):
     assert within_joint_limits(model, res.trajectory.q_arm)
 
 
+@pytest.mark.parametrize("case", ("C2", "C4"))
+def test_a_start_that_falls_back_to_the_straight_path_is_solved_once(model, case, monkeypatch):
+    """When C1's run from its own start finds no plan, the flyable C1 plan's path is not there
+    and its start falls back to the straight joint path: C4's own start (C3's too), or C2's
+    other one. ``plan`` then solves that path once, not twice, and its answer says that C1
+    found no path to follow. (Seen: C4 near the paper's grasp point, (1.8189, -1.7341, 1.6678)
+    m with a final velocity of (6.9, 7.3, -1.2) mm/s, where C1 plans only from a perturbed
+    start, solved the straight path twice before "no plan".) Every run here fails, so that
+    ``plan`` goes through all its starts; each must differ from the others in its x0, its
+    clearance screen or its optimizer."""
+    import sys
+
+    from dmc.planner.solve import NO_FLYABLE, SolverReport, one_blas_thread
+
+    problem_module = sys.modules["dmc.planner.problem"]
+    solve_module = sys.modules["dmc.planner.solve"]
+    monkeypatch.setattr(problem_module, "flyable_path", lambda prob: None)  # C1 finds none
+    runs = []
+    report = SolverReport(
+        False, 4, "Inequality constraints incompatible", 1, 1, 1, 0.0, 1.0, 0.01, False
+    )
+
+    def failing(prob, t_start=None, optimizer="sqp", **kw):
+        runs.append((prob.x0.tobytes(), prob.screen_m, optimizer))
+        raise InfeasiblePlanError("reach", 0.01, "the end effector ends 10 mm from it", report)
+
+    monkeypatch.setattr(solve_module, "solve", failing)
+    with pytest.raises(InfeasiblePlanError) as err:
+        plan(model, PAPER_SCENARIO.with_(case=case))
+    assert len(runs) == len(set(runs)), "a start was solved twice"
+    assert NO_FLYABLE in str(err.value)
+    s = PAPER_SCENARIO.with_(case=case)
+    straight = one_blas_thread(lambda: build_problem(model, s, start="straight").x0)()
+    assert runs[0][0] == straight.tobytes()  # the case's start, or its fallback
+    assert len(runs) == 7  # that one, the wider screen, four perturbed draws, SciPy's SLSQP
+
+
 def test_a_warm_start_that_leads_nowhere_is_continued_through_the_halfway_point(variant_models):
     """corner_mount, shape-blind C2: from the plan at its own grasp point (0.94 m), the grasp
     point moved by 1.9 cm crosses a crease past which that plan's kind of motion stops

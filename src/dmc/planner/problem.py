@@ -132,6 +132,9 @@ class Problem:
         t_opt: (N_opt + 1,) [s] the optimizer's RK4 grid (C2-C4; equals t for C1).
         pivots: the three joints of the basic solution (C3), else None.
         x0: (nx,) initial guess (scaled control points).
+        guess: the start x0 came from: "straight" (the smooth joint path to ``q_reach``),
+            "flyable" (the C1 plan's joint path), "corridor" (along a spinning target's
+            handle axis) or "given" (a warm start or a caller's x0).
         q_reach: (7,) [rad] the inverse-kinematics configuration the guess heads to.
         r_g0: (3,) [m] the chaser's centre of mass, which DMC keeps fixed.
         collision: the pairs that must keep the clearance and their exact shapes (the checks).
@@ -175,6 +178,7 @@ class Problem:
     limit_rows: Array | None = None
     eq_bias: Array | None = None
     screen_m: float = SCREEN_M
+    guess: str = "straight"
     _memo: dict = field(default_factory=dict, repr=False)  # last evaluations, by x
     _basis_memo: dict = field(default_factory=dict, repr=False)  # basis matrices, by grid
 
@@ -927,17 +931,20 @@ def build_problem(
         check_clear_grasp(prob)  # C3: ... that keeps the clearance at t_f
     if warm:
         prob.x0 = np.asarray(warm_start, dtype=float).copy()
+        prob.guess = "given"
     else:
-        path = None
+        path, guess = None, "straight"
         if start == "flyable" and s.case != "C1":
-            path = flyable_path(prob)
+            path, guess = flyable_path(prob), "flyable"
         elif start != "auto":
             pass
         elif s.case in ("C1", "C4") and prob.motion.spinning:
-            path = corridor_path(prob)  # C4 follows any joint path: no C1 solve needed
+            # C4 follows any joint path: no C1 solve needed
+            path, guess = corridor_path(prob), "corridor"
         elif prob.motion.spinning or (s.avoid_collisions and s.case in ("C3", "C4")):
-            path = flyable_path(prob)
+            path, guess = flyable_path(prob), "flyable"
         prob.x0 = initial_guess(prob, path)
+        prob.guess = guess if path is not None else "straight"  # C1 found no plan: straight
     if prob.free is not None and len(prob.x0) == prob.nx:
         prob.x0 = prob.x0[prob.free]  # the frozen joints' control points stay 0
     if s.avoid_collisions:

@@ -694,7 +694,8 @@ def plan(
     from it (``HALFWAY``: through the grasp point halfway from where its motion ends), then
     by the case's own initial guess, and that by the other one (the straight joint path, or
     the joint path of the flyable C1 plan, which detours around the chaser's body and joint
-    limits; C4 follows it exactly with its null-space term), then by the case's guess again
+    limits; C4 follows it exactly with its null-space term; when C1's own start finds no plan
+    that path is the straight one, and is not solved twice), then by the case's guess again
     with the clearance constrained from the start over a wider screen (``WIDE``), then by the
     case's guess moved a little in ``PERTURBED_STARTS`` fixed draws (``PERTURBED``), and last
     by SciPy's own SLSQP from the case's guess (``LAST_TRY``: on C2's long runs the two
@@ -742,12 +743,18 @@ def plan(
         tried.append("the case's initial guess")
     other = _other_start(prob)
     if other is not None and first.report is not None:
-        try:
-            res = solve(build_problem(model, scenario, start=other), t_start=t0, **kw)
-        except InfeasiblePlanError:
-            tried.append(START_NAMES[other])
+        # the other start falls back to the straight path when C1 finds no plan to follow:
+        # the path the first start was, so not solved again
+        alt = None if other == prob.guess else build_problem(model, scenario, start=other)
+        if alt is None or alt.guess == prob.guess:
+            tried.append(NO_FLYABLE)
         else:
-            return _found_by(res, START_NAMES[other], tried)
+            try:
+                res = solve(alt, t_start=t0, **kw)
+            except InfeasiblePlanError:
+                tried.append(START_NAMES[other])
+            else:
+                return _found_by(res, START_NAMES[other], tried)
     if first.report is not None:
         # the case's own start again (its x0 and reaching configuration, not searched anew):
         # - WIDE: the clearance constrained from the start wherever the start's motion comes
@@ -832,6 +839,10 @@ START_NAMES = {
     "straight": "the straight joint path",
     "flyable": "the joint path of the flyable C1 plan",
 }
+#: listed when the case's start or its other one is the flyable C1 plan's path and C1's run
+#: from its own start finds no plan (``dmc.planner.starts.flyable_path``): the straight path is
+#: then that start, and is not solved twice
+NO_FLYABLE = "the joint path of the flyable C1 plan (C1's own start finds none)"
 
 
 #: a warm start that leads nowhere is followed first by a continuation: the grasp point
