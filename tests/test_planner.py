@@ -360,6 +360,55 @@ def test_a_start_that_falls_back_to_the_straight_path_is_solved_once(model, case
     assert len(runs) == 7  # that one, the wider screen, four perturbed draws, SciPy's SLSQP
 
 
+def test_no_plan_names_what_the_closest_start_breaks(model, monkeypatch):
+    """When every start fails, the answer is that of the start whose last iterate came closest
+    to a plan: the fewest constraints broken, then the smallest violation of its rows, not the
+    first start's. (Seen: C4 on corner_mount, 8.6 cm clearance, whose first start ended with
+    joint 7 307 deg past its limit and four more constraints broken, while the others ended
+    ~2 cm from the grasp point, as C1's and C2's every start did.) Here the runs are replaced:
+    the case's start breaks three constraints, the second perturbed draw one, by 2 mm, the
+    other starts two; the answer names the second draw's, carries its x, and lists every
+    start tried."""
+    import sys
+
+    from dmc.planner.solve import PERTURBED, SolverReport
+
+    solve_module = sys.modules["dmc.planner.solve"]
+    runs = []
+
+    def report(violation):
+        return SolverReport(False, 4, "Inequality constraints", 9, 9, 9, 0.0, 1.0, violation, False)
+
+    def failing(prob, t_start=None, optimizer="sqp", **kw):
+        k = len(runs)
+        runs.append(prob.x0.copy())
+        if k == 0:  # the case's own start: far off
+            broken, v, what = (
+                ("joint_limits", "joint_velocity", "reach"),
+                5.4,
+                "joint 7 off by 307 deg",
+            )
+        elif (
+            k == 4
+        ):  # the second perturbed draw (after the other start, the wider screen, the first)
+            broken, v, what = ("reach",), 0.002, "the end effector ends 2.0 mm from the target"
+        else:
+            broken, v, what = ("reach", "final_velocity"), 0.02, "ends 20 mm off, too fast"
+        raise InfeasiblePlanError(broken[0], v, what, report(v), prob.x0.copy(), broken)
+
+    monkeypatch.setattr(solve_module, "solve", failing)
+    with pytest.raises(InfeasiblePlanError) as err:
+        plan(model, PAPER_SCENARIO.with_(case="C2"))
+    e = err.value
+    assert len(runs) == 8  # the case's start, C1's for the flyable path, wide, 4 draws, SciPy
+    assert e.constraint == "reach" and e.broken == ("reach",) and e.violation == 0.002
+    assert str(e).startswith("the end effector ends 2.0 mm from the target (starts tried: ")
+    assert f"the closest plan is from {PERTURBED} (draw 2 of 4)" in str(e)
+    assert "SciPy's SLSQP from the case's initial guess" in str(e)
+    np.testing.assert_array_equal(e.x, runs[4])
+    assert e.report.max_violation == 0.002
+
+
 def test_a_warm_start_that_leads_nowhere_is_continued_through_the_halfway_point(variant_models):
     """corner_mount, shape-blind C2: from the plan at its own grasp point (0.94 m), the grasp
     point moved by 1.9 cm crosses a crease past which that plan's kind of motion stops

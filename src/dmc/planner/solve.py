@@ -33,6 +33,7 @@ from the plan it came from.
 from __future__ import annotations
 
 import functools
+import math
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -699,9 +700,12 @@ def plan(
     with the clearance constrained from the start over a wider screen (``WIDE``), then by the
     case's guess moved a little in ``PERTURBED_STARTS`` fixed draws (``PERTURBED``), and last
     by SciPy's own SLSQP from the case's guess (``LAST_TRY``: on C2's long runs the two
-    optimizers part ways and each finds plans the other misses). The error raised is the
-    first start's, saying what else was tried. Requests refused before solving (out of
-    reach, inside the body, a case that cannot match the orientation) are refused at once.
+    optimizers part ways and each finds plans the other misses). The error raised is that of
+    the start whose last iterate came closest to a plan (the fewest constraints broken, then
+    the smallest violation: a run can end far off, as one of C4's did with joint 7 307 deg
+    past its limit where the others ended 2 cm from the grasp point), saying what else was
+    tried. Requests refused before solving (out of reach, inside the body, a case that cannot
+    match the orientation) are refused at once.
     ``fallback=False`` (a live preview) solves once, from the warm start if there is one,
     with no second tries."""
     from dmc.planner.problem import build_problem
@@ -741,6 +745,7 @@ def plan(
     except InfeasiblePlanError as exc:
         first = exc
         tried.append("the case's initial guess")
+    failed = [("the case's initial guess", first)]  # each start that ran, and how it failed
     other = _other_start(prob)
     if other is not None and first.report is not None:
         # the other start falls back to the straight path when C1 finds no plan to follow:
@@ -751,8 +756,9 @@ def plan(
         else:
             try:
                 res = solve(alt, t_start=t0, **kw)
-            except InfeasiblePlanError:
+            except InfeasiblePlanError as exc:
                 tried.append(START_NAMES[other])
+                failed.append((START_NAMES[other], exc))
             else:
                 return _found_by(res, START_NAMES[other], tried)
     if first.report is not None:
@@ -786,19 +792,30 @@ def plan(
             again = build_problem(model, scenario, x0, reach_hint=prob.q_reach, screen_m=screen_m)
             try:
                 res = solve(again, t_start=t0, optimizer=optimizer, **kw)
-            except InfeasiblePlanError:
+            except InfeasiblePlanError as exc:
                 if listed is not None:
                     tried.append(listed)
+                failed.append((how, exc))
             else:
                 return _found_by(res, how, tried)
+    how, closest = min(failed, key=lambda f: _closeness(f[1]))
+    where = "" if closest is first else f"; the closest plan is from {how}"
     raise InfeasiblePlanError(
-        first.constraint,
-        first.violation,
-        f"{first} (starts tried: {', '.join(tried)})",
-        first.report,
-        first.x,
-        first.broken,
+        closest.constraint,
+        closest.violation,
+        f"{closest} (starts tried: {', '.join(tried)}{where})",
+        closest.report,
+        closest.x,
+        closest.broken,
     )
+
+
+def _closeness(exc: InfeasiblePlanError) -> tuple[int, float]:
+    """How far a failed start's last iterate is from a plan, for :func:`plan`'s answer: the
+    constraints it breaks, then the largest violation of its rows (m, cm/s, rad, fraction of
+    a limit: ``SolverReport.max_violation``); the smaller, the closer."""
+    worst = exc.report.max_violation if exc.report is not None else math.inf
+    return (len(exc.broken) if exc.broken else 1, float(worst))
 
 
 def _found_by(res: PlanResult, how: str, tried: list[str]) -> PlanResult:
