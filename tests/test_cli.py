@@ -61,6 +61,7 @@ def test_plan_options(tmp_path):
         (("--target", "nan", "0", "1"), "--target"),
         (("--tf", "1"), "--tf"),
         (("--target", "1", "2"), "--target"),
+        (("--samples", "50.5"), "--samples"),
     ],
 )
 def test_bad_input_exits_2(tmp_path, args, needle):
@@ -123,6 +124,12 @@ def test_every_number_python_writes_is_read_as_a_number():
     assert p.parse_args(["plan", "--q0-deg", *q]).q0_deg == [float(x) for x in q]
     with pytest.raises(SystemExit):  # an unknown option is still an error
         p.parse_args(["plan", "-x"])
+    # counts as a script writes them: an int, a whole float's repr, exponent notation
+    for text, n in (("101", 101), (repr(101.0), 101), ("1e2", 100), ("2.01E+2", 201)):
+        assert p.parse_args(["plan", "--samples", text, "--knots", text]).samples == n
+    for bad in ("50.5", "1e-1", "nan", "ten"):
+        with pytest.raises(SystemExit):
+            p.parse_args(["plan", "--samples", bad])
 
 
 def test_negative_exponent_on_the_command_line(tmp_path):
