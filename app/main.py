@@ -24,6 +24,7 @@ if TYPE_CHECKING:
 from app.session import Session
 from app.tour import HOME_VIEW
 from dmc import PAPER_SCENARIO, ChaserModel, DmcError
+from dmc.cli import whole_number
 
 
 class PortInUseError(RuntimeError):
@@ -140,10 +141,10 @@ class Dashboard:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="dmc-dashboard", description=__doc__.splitlines()[0])
     ap.add_argument("--host", default="127.0.0.1", help="interface to listen on (default loopback)")
-    ap.add_argument("--port", type=int, default=8080, help="TCP port (default 8080)")
+    ap.add_argument("--port", type=whole_number, default=8080, help="TCP port (default 8080)")
     ap.add_argument(
         "--workers",
-        type=int,
+        type=whole_number,
         default=None,
         metavar="N",
         help="solver processes shared by all tabs (default: the number of cores)",

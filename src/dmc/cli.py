@@ -42,7 +42,7 @@ _FIELD_OPTION = {
 _NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|nan|infinity)$", re.I)
 
 
-def _count(text: str) -> int:
+def whole_number(text: str) -> int:
     """A whole number as a script may write it: "101", "101.0" (a float's ``repr``) or
     "1e2"; "50.5" is refused (argparse then names the option)."""
     try:
@@ -55,7 +55,7 @@ def _count(text: str) -> int:
     return int(value)
 
 
-_count.__name__ = "whole number"  # how argparse names the type in "invalid ... value"
+whole_number.__name__ = "whole number"  # how argparse names the type in "invalid ... value"
 
 
 class _Parser(argparse.ArgumentParser):
@@ -107,13 +107,13 @@ def _parser() -> argparse.ArgumentParser:
     )
     pl.add_argument(
         "--samples",
-        type=_count,
+        type=whole_number,
         default=s.n_samples,
         help=f"output samples from 0 to t_f (default {s.n_samples})",
     )
     pl.add_argument(
         "--knots",
-        type=_count,
+        type=whole_number,
         default=s.n_knots,
         help=f"spline control points per rate profile (default {s.n_knots})",
     )
@@ -180,12 +180,14 @@ def _parser() -> argparse.ArgumentParser:
     )
     sw.add_argument(
         "--workers",
-        type=_count,
+        type=whole_number,
         default=None,
         metavar="N",
         help="local worker processes (default: cores)",
     )
-    sw.add_argument("--batch", type=_count, default=None, metavar="ROWS", help="rows per task")
+    sw.add_argument(
+        "--batch", type=whole_number, default=None, metavar="ROWS", help="rows per task"
+    )
     sw.add_argument("--html", default=None, metavar="MAP.html", help="also write the maps")
     sw.add_argument("--urdf", default=None, metavar="PATH", help=urdf_help)
     rr = sub.add_parser(
