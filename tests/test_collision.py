@@ -489,6 +489,29 @@ def test_a_request_no_other_start_plans_is_planned_from_a_perturbed_start(model,
     assert np.abs(tr.tau_rw).max() <= s.tau_max * (1 + 1e-6)
 
 
+def test_a_request_on_another_grid_is_planned_from_the_default_grids_plan(model, tmp_path):
+    """The paper's C2 with 24 knots instead of 8: from the case's initial guess and the flyable
+    C1 plan's path the runs end with no plan (measured: "no plan" after every start, 52 s); the
+    8-knot plan of the same request, its wheel-rate profiles refit onto the 24 knots, starts
+    0.1 mm from the grasp point and plans it (28 iterations; 1.87 m against the 8-knot plan's
+    1.93 m). The plan, checked from the exported CSV alone: coal on the project's meshes,
+    placed by Pinocchio, keeps the margin (less 1 mm); the end effector at t_f from the joint
+    angles and the fixed centre of mass; the limits (7), (8)."""
+    from dmc.export import save_plan
+    from dmc.planner.solve import DEFAULT_GRID
+
+    s = PAPER_SCENARIO.with_(case="C2", n_knots=24)
+    res = plan(model, s)
+    assert f"by {DEFAULT_GRID} (none found from the case's initial guess" in res.report.message
+    csv_path = save_plan(tmp_path / "knots24.csv", res)
+    d, pair, t = outside_min_clearance(csv_path, s)
+    assert d >= s.clearance - 1e-3, (d, pair, t)
+    tr = res.trajectory
+    assert np.linalg.norm(end_effector_at_t_f(model, tr) - np.asarray(s.target)) < 1e-3
+    assert within_joint_limits(model, tr.q_arm)
+    assert np.abs(tr.tau_rw).max() <= s.tau_max * (1 + 1e-6)
+
+
 def test_a_request_the_other_starts_miss_is_planned_with_a_wider_screen(variant_models, tmp_path):
     """short_arm_tilted's C2 3.2 cm from its own grasp point: from the case's initial guess and
     from the flyable C1 plan's path the run ends with no plan; constraining from the start

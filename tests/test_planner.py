@@ -409,6 +409,26 @@ def test_no_plan_names_what_the_closest_start_breaks(model, monkeypatch):
     assert e.report.max_violation == 0.002
 
 
+@pytest.mark.parametrize("case", ("C1", "C4"))
+def test_a_solution_regridded_keeps_its_rate_profiles(model, case, rng):
+    """``regridded``: onto the same knots (another number of samples) x is unchanged; onto
+    three times as many knots every rate profile is the same to within the fit, at 4x the
+    output samples too, not only at those it was fit on."""
+    from dmc.planner.starts import regridded
+
+    s = PAPER_SCENARIO.with_(case=case)
+    src = build_problem(model, s)
+    x = src.x0 + 0.3 * rng.normal(size=src.nx) * np.abs(src.x0).max()
+    same = build_problem(model, s.with_(n_samples=151), start="straight")
+    np.testing.assert_allclose(regridded(src, x, same), x, rtol=1e-9, atol=1e-12)
+    fine = build_problem(model, s.with_(n_knots=24), start="straight")
+    y = regridded(src, x, fine)
+    t = np.linspace(0.0, s.t_f, 401)
+    for f, g in zip(src.rate_functions(x), fine.rate_functions(y), strict=True):
+        a, b = np.array([f(tk) for tk in t]), np.array([g(tk) for tk in t])
+        assert np.abs(a - b).max() <= 2e-3 * np.abs(a).max()  # measured: 5e-4 to 8e-4
+
+
 def test_a_warm_start_that_leads_nowhere_is_continued_through_the_halfway_point(variant_models):
     """corner_mount, shape-blind C2: from the plan at its own grasp point (0.94 m), the grasp
     point moved by 1.9 cm crosses a crease past which that plan's kind of motion stops

@@ -51,6 +51,7 @@ from dmc.planner.problem import Evaluation, Problem
 from dmc.planner.scenario import Scenario
 from dmc.planner.screening import SCREEN_M, limit_thresholds, screen_items, screen_limits
 from dmc.planner.sqp import run_scipy_slsqp, run_sqp
+from dmc.planner.starts import regridded
 from dmc.trajectory import Trajectory
 
 POS_TOL = 1e-3  # [m] eq. (5)
@@ -696,11 +697,13 @@ def plan(
     by the case's own initial guess, and that by the other one (the straight joint path, or
     the joint path of the flyable C1 plan, which detours around the chaser's body and joint
     limits; C4 follows it exactly with its null-space term; when C1's own start finds no plan
-    that path is the straight one, and is not solved twice), then by the case's guess again
-    with the clearance constrained from the start over a wider screen (``WIDE``), then by the
-    case's guess moved a little in ``PERTURBED_STARTS`` fixed draws (``PERTURBED``), and last
-    by SciPy's own SLSQP from the case's guess (``LAST_TRY``: on C2's long runs the two
-    optimizers part ways and each finds plans the other misses). The error raised is that of
+    that path is the straight one, and is not solved twice), then, for a request on a grid
+    other than the default's, by the same request's plan on the default grid refit onto its
+    own (``DEFAULT_GRID``), then by the case's guess again with the clearance constrained
+    from the start over a wider screen (``WIDE``), then by the case's guess moved a little in
+    ``PERTURBED_STARTS`` fixed draws (``PERTURBED``), and last by SciPy's own SLSQP from the
+    case's guess (``LAST_TRY``: on C2's long runs the two optimizers part ways and each finds
+    plans the other misses). The error raised is that of
     the start whose last iterate came closest to a plan (the fewest constraints broken, then
     the smallest violation: a run can end far off, as one of C4's did with joint 7 307 deg
     past its limit where the others ended 2 cm from the grasp point), saying what else was
@@ -761,6 +764,26 @@ def plan(
                 failed.append((START_NAMES[other], exc))
             else:
                 return _found_by(res, START_NAMES[other], tried)
+    coarse = _default_grid(scenario)
+    if coarse is not None and first.report is not None:
+        # the same request on the default grid, from its own start, refit onto this one: the
+        # paper's C2 with 24 knots finds no plan from its own starts (52 s to "no plan");
+        # from its 8-knot plan refit it plans in 28 iterations (1.3 s with that plan)
+        try:
+            source = plan(model, coarse, fallback=False, **kw)
+        except InfeasiblePlanError:
+            tried.append(f"{DEFAULT_GRID} (none there)")
+        else:
+            x0 = regridded(build_problem(model, coarse, source.x), source.x, prob)
+            try:
+                res = solve(
+                    build_problem(model, scenario, x0, reach_hint=prob.q_reach), t_start=t0, **kw
+                )
+            except InfeasiblePlanError as exc:
+                tried.append(DEFAULT_GRID)
+                failed.append((DEFAULT_GRID, exc))
+            else:
+                return _found_by(res, DEFAULT_GRID, tried)
     if first.report is not None:
         # the case's own start again (its x0 and reaching configuration, not searched anew):
         # - WIDE: the clearance constrained from the start wherever the start's motion comes
@@ -856,6 +879,24 @@ START_NAMES = {
     "straight": "the straight joint path",
     "flyable": "the joint path of the flyable C1 plan",
 }
+_DEFAULTS = Scenario()
+#: a request on another grid (knots or samples) that its own starts and the other one leave
+#: without a plan is tried from the same request's plan on the default grid, its rate
+#: profiles refit onto this one (``dmc.planner.starts.regridded``)
+DEFAULT_GRID = (
+    f"the plan with {_DEFAULTS.n_knots} knots and {_DEFAULTS.n_samples} samples refit onto "
+    "this grid"
+)
+
+
+def _default_grid(s: Scenario) -> Scenario | None:
+    """``s`` on the default grid (knots and samples), or None if it is on it."""
+    d = _DEFAULTS
+    if (s.n_knots, s.n_samples) == (d.n_knots, d.n_samples):
+        return None
+    return s.with_(n_knots=d.n_knots, n_samples=d.n_samples)
+
+
 #: listed when the case's start or its other one is the flyable C1 plan's path and C1's run
 #: from its own start finds no plan (``dmc.planner.starts.flyable_path``): the straight path is
 #: then that start, and is not solved twice

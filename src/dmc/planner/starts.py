@@ -211,6 +211,18 @@ def flyable_path(prob: Problem) -> tuple[Array, Array] | None:
     return res.trajectory.q_arm, res.trajectory.dq_arm
 
 
+def regridded(source: Problem, x: Array, target: Problem) -> Array:
+    """``x``, a solution of ``source``, as an x of ``target``, the same request on another grid:
+    each of its rate profiles (B-splines on ``source``'s knots) fit by least squares onto
+    ``target``'s knots at ``target``'s output samples. The motion is then the same to within
+    that fit (the paper's C2 planned with 8 knots, refit onto 24: 0.1 mm from the grasp point,
+    the rows 5e-4 off at most)."""
+    t = target.t
+    B = source.basis.values(t)
+    blocks = source.control_points(source.full(np.asarray(x, dtype=float))[None, :])
+    return target.pack([target.basis.fit(t, B @ C[0]) for C in blocks])
+
+
 def corridor_path(prob: Problem) -> tuple[Array, Array]:
     """A joint path (q, dq) on the output samples that meets a spinning target as a pilot
     would: a smooth joint motion to a point CORRIDOR_BACK_M back along the fixture's approach
