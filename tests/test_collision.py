@@ -250,6 +250,22 @@ def outside_min_clearance(path, scenario, every: int = 2, urdf=None):
     return best
 
 
+def assert_flyable_from_csv(model, res, path, urdf=None):
+    """The plan ``res``, checked from its exported CSV ``path`` alone: coal on the project's
+    meshes (or on the collision elements of the description ``urdf``), placed by Pinocchio,
+    keeps the clearance (less 1 mm); the end effector at t_f from the joint angles and the
+    fixed centre of mass is on the grasp point; the limits (7), (8) hold."""
+    from dmc.export import save_plan
+
+    s = res.scenario
+    d, pair, t = outside_min_clearance(save_plan(path, res), s, urdf=urdf)
+    assert d >= s.clearance - 1e-3, (d, pair, t)
+    tr = res.trajectory
+    assert np.linalg.norm(end_effector_at_t_f(model, tr) - np.asarray(s.target)) < 1e-3
+    assert within_joint_limits(model, tr.q_arm)
+    assert np.abs(tr.tau_rw).max() <= s.tau_max * (1 + 1e-6)
+
+
 def test_plans_pass_an_outside_mesh_check(paper_plans, model, tmp_path):
     """The paper's scenario in C1-C4 with the default 5 cm clearance: coal on the meshes,
     placed by Pinocchio from the exported CSV, finds no contact and at least the margin
@@ -472,7 +488,6 @@ def test_a_request_no_other_start_plans_is_planned_from_a_perturbed_start(model,
     checked from the exported CSV alone: coal on the project's meshes, placed by Pinocchio,
     keeps the margin (less 1 mm); the end effector at t_f from the joint angles
     and the fixed centre of mass; the limits (7), (8)."""
-    from dmc.export import save_plan
     from dmc.planner.solve import PERTURBED
 
     s = PAPER_SCENARIO.with_(case="C2", target=(1.7851, -1.7904, 1.6878))
@@ -480,13 +495,7 @@ def test_a_request_no_other_start_plans_is_planned_from_a_perturbed_start(model,
     assert f"by {PERTURBED} (draw 2 of 4) (none found from the case's initial guess" in (
         res.report.message
     )
-    csv_path = save_plan(tmp_path / "perturbed.csv", res)
-    d, pair, t = outside_min_clearance(csv_path, s)
-    assert d >= s.clearance - 1e-3, (d, pair, t)
-    tr = res.trajectory
-    assert np.linalg.norm(end_effector_at_t_f(model, tr) - np.asarray(s.target)) < 1e-3
-    assert within_joint_limits(model, tr.q_arm)
-    assert np.abs(tr.tau_rw).max() <= s.tau_max * (1 + 1e-6)
+    assert_flyable_from_csv(model, res, tmp_path / "perturbed.csv")
 
 
 def test_a_request_on_another_grid_is_planned_from_the_default_grids_plan(model, tmp_path):
@@ -497,19 +506,12 @@ def test_a_request_on_another_grid_is_planned_from_the_default_grids_plan(model,
     1.93 m). The plan, checked from the exported CSV alone: coal on the project's meshes,
     placed by Pinocchio, keeps the margin (less 1 mm); the end effector at t_f from the joint
     angles and the fixed centre of mass; the limits (7), (8)."""
-    from dmc.export import save_plan
     from dmc.planner.solve import DEFAULT_GRID
 
     s = PAPER_SCENARIO.with_(case="C2", n_knots=24)
     res = plan(model, s)
     assert f"by {DEFAULT_GRID} (none found from the case's initial guess" in res.report.message
-    csv_path = save_plan(tmp_path / "knots24.csv", res)
-    d, pair, t = outside_min_clearance(csv_path, s)
-    assert d >= s.clearance - 1e-3, (d, pair, t)
-    tr = res.trajectory
-    assert np.linalg.norm(end_effector_at_t_f(model, tr) - np.asarray(s.target)) < 1e-3
-    assert within_joint_limits(model, tr.q_arm)
-    assert np.abs(tr.tau_rw).max() <= s.tau_max * (1 + 1e-6)
+    assert_flyable_from_csv(model, res, tmp_path / "knots24.csv")
 
 
 def test_a_request_the_other_starts_miss_is_planned_with_a_wider_screen(variant_models, tmp_path):
@@ -523,7 +525,6 @@ def test_a_request_the_other_starts_miss_is_planned_with_a_wider_screen(variant_
     the end effector at t_f from the joint angles and the fixed centre of mass; the limits
     (7), (8)."""
     from dmc.chaser_variants import VARIANTS, variant_scenario
-    from dmc.export import save_plan
     from dmc.planner.solve import WIDE
 
     v = next(v for v in VARIANTS if v.name == "short_arm_tilted")
@@ -531,13 +532,7 @@ def test_a_request_the_other_starts_miss_is_planned_with_a_wider_screen(variant_
     s = variant_scenario(model, v.q0_deg).with_(case="C2", target=(0.515, -1.315, 2.153))
     res = plan(model, s)
     assert f"by {WIDE} (none found from the case's initial guess" in res.report.message
-    csv_path = save_plan(tmp_path / "wide.csv", res)
-    d, pair, t = outside_min_clearance(csv_path, s, urdf=model.urdf_path)
-    assert d >= s.clearance - 1e-3, (d, pair, t)
-    tr = res.trajectory
-    assert np.linalg.norm(end_effector_at_t_f(model, tr) - np.asarray(s.target)) < 1e-3
-    assert within_joint_limits(model, tr.q_arm)
-    assert np.abs(tr.tau_rw).max() <= s.tau_max * (1 + 1e-6)
+    assert_flyable_from_csv(model, res, tmp_path / "wide.csv", urdf=model.urdf_path)
 
 
 def test_an_attempt_that_breaks_several_constraints_is_refused_naming_each(model, tmp_path):
