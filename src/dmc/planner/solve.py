@@ -703,12 +703,12 @@ def plan(
     from the start over a wider screen (``WIDE``), then by the case's guess moved a little in
     ``PERTURBED_STARTS`` fixed draws (``PERTURBED``), and last by SciPy's own SLSQP from the
     case's guess (``LAST_TRY``: on C2's long runs the two optimizers part ways and each finds
-    plans the other misses). The error raised is that of
-    the start whose last iterate came closest to a plan (the fewest constraints broken, then
-    the smallest violation: a run can end far off, as one of C4's did with joint 7 307 deg
-    past its limit where the others ended 2 cm from the grasp point), saying what else was
-    tried. Requests refused before solving (out of reach, inside the body, a case that cannot
-    match the orientation) are refused at once.
+    plans the other misses). The error raised is that of the start whose last iterate came
+    closest to a plan (the fewest constraints broken, then the smallest violation: a run can
+    end far off, as one of C4's did with joint 7 307 deg past its limit where the others ended
+    2 cm from the grasp point), saying what else was tried. Requests refused before solving
+    (out of reach, inside the body, a case that cannot match the orientation) are refused at
+    once.
     ``fallback=False`` (a live preview) solves once, from the warm start if there is one,
     with no second tries."""
     from dmc.planner.problem import build_problem
