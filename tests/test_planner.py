@@ -138,19 +138,19 @@ def _reference_rollout(model, res, substeps: int):
 
 def test_compiled_rollout_matches_section_4_1_reference(paper_plans, model):
     """The planner's trajectory equals the plain-Python RK4 of dmc.rollout for the same
-    wheel-rate profile (the same 10 steps per output interval)."""
+    wheel-rate profile (the same steps per output interval as the planner's decoding)."""
     for case in ("C2", "C3"):
         res = paper_plans[case]
-        q, ee = _reference_rollout(model, res, 10)
+        q, ee = _reference_rollout(model, res, build_problem(model, res.scenario).substeps)
         np.testing.assert_allclose(res.trajectory.q_arm, q, atol=1e-12)
         np.testing.assert_allclose(res.trajectory.ee_pos, ee, atol=1e-12)
 
 
 def test_the_exported_motion_is_converged(paper_plans, model):
     """The trajectory a plan exports is the motion eq. (3) gives its wheel rates, not an
-    artefact of the integration: a 4x finer independent RK4 agrees to 1e-5 rad and 0.01 mm,
+    artefact of the integration: an 8x finer independent RK4 agrees to 1e-5 rad and 0.01 mm,
     and the grasp point is reached within the tolerance in that motion too. (The optimizer's
-    own grid is coarser: on the paper's C2 its 100 steps are 2e-3 rad off, 0.5 mm at t_f.)"""
+    own grid is coarser: on the paper's C2 its 100 steps are 3e-4 rad off.)"""
     for case in ("C2", "C3"):
         res = paper_plans[case]
         q, ee = _reference_rollout(model, res, 40)

@@ -93,10 +93,15 @@ INNER = 1.0 - 2e-4
 SCALE = {"arm": 0.01, "wheel": 10.0, "zeta": 0.01}  # typical rates [rad/s] of each profile
 MAX_OPT_STEPS = 200  # RK4 steps the optimizer integrates eq. (3) with (C2-C4)
 #: the decoded motion (the exported trajectory and the dense clearance check) is sampled, and
-#: for C2-C4 integrated by RK4, with at least this many steps per optimizer step: converged
-#: (the paper's C2 differs from a 4x finer integration by 2e-7 rad; its optimizer's own
-#: 100 steps by 2e-3 rad, 0.5 mm at the grasp point)
-DENSE = 10
+#: for C2-C4 integrated by RK4, with at least this many steps per optimizer step: converged.
+#: Measured on the four chasers' own C2 and C4 plans and the package's C3 (2026-12-20), the
+#: largest difference from an integration 8x finer: 4e-7 rad (the paper's C2; 3e-8 at 10
+#: steps, 3e-4 rad on the optimizer's own grid), the others 7e-8 rad or less. At 10 steps the
+#: decoding took 9 ms of a 90 ms warm C2 re-solve (corner_mount); at 5, 4.5 ms.
+DENSE = 5
+#: ... and at least this many steps in all, so that a coarse optimizer grid's motion is
+#: converged too (C3 on 10 optimizer steps: 50 steps differ from 4,000 by 2e-6 rad)
+FINE_STEPS = 500
 MEMO_SIZE = 8  # evaluations (and decoded motions) a problem keeps, the newest
 
 
@@ -356,9 +361,10 @@ class Problem:
 
     @property
     def substeps(self) -> int:
-        """Steps of the decoded motion per output interval: at least DENSE per optimizer step."""
+        """Steps of the decoded motion per output interval: at least DENSE per optimizer step
+        and FINE_STEPS in all."""
         n_out, n_opt = len(self.t) - 1, len(self.t_opt) - 1
-        return max(1, -(-DENSE * n_opt // n_out))
+        return max(1, -(-max(DENSE * n_opt, FINE_STEPS) // n_out))
 
     def fine_motion(self, x: Array) -> tuple[Array, Array]:
         """The decoded motion of x: times (M,) [s] (``substeps`` per output interval, so the
@@ -447,6 +453,8 @@ class Problem:
         blocks = self._blocks(x)
         if self.case == "C1":
             return np.asarray(self.scenario.q0_arm) + self.basis.integrals(t) @ blocks[0]
+        if t is self.t_opt:
+            return self._opt_rollout(self.full(x)[None, :], [C[None] for C in blocks])[0][0]
         return self._rollout([C[None] for C in blocks], t)[0][0]
 
     def distances(
@@ -544,7 +552,7 @@ class Problem:
             )
         else:
             blocks = self.control_points(X)
-            q, K = self._rollout(blocks, t)
+            q, K = self._opt_rollout(X, blocks)
             _, dq = self._wheel_case_rates(K, self._basis_at(t)[0], blocks)
             u_out = np.einsum("nm,bmj->bnj", self._basis_at(self.t)[0], blocks[0])
             tau = model.wheel_spin_inertia * np.diff(u_out, axis=1) / s.dt
@@ -765,6 +773,17 @@ class Problem:
         )
         Ht_br = np.broadcast_to(consts[0], (*Q.shape[:-1], 3, 3))
         return Q, DmcKinematics(Ht_bm, Ht_br, J_star, p_ee, r_g)
+
+    def _opt_rollout(self, X: Array, blocks: list[Array]) -> tuple[Array, DmcKinematics]:
+        """:meth:`_rollout` on the optimizer grid of X (B, nx) (full) with control points
+        ``blocks``; for one x it is kept, so that the screening of a start and its
+        evaluation (or a line search's trial and its values) share one rollout."""
+        if X.shape[0] != 1:
+            return self._rollout(blocks, self.t_opt)
+        key = ("opt", X[0].tobytes())
+        if key not in self._memo:
+            self._remember(key, self._rollout(blocks, self.t_opt))
+        return self._memo[key]
 
     # -- decoding ------------------------------------------------------------------------
     def trajectory(self, x: Array, min_clearance: Array | None = None) -> Trajectory:
