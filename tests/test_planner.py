@@ -148,7 +148,7 @@ def test_compiled_rollout_matches_section_4_1_reference(paper_plans, model):
 
 def test_the_exported_motion_is_converged(paper_plans, model):
     """The trajectory a plan exports is the motion eq. (3) gives its wheel rates, not an
-    artefact of the integration: an 8x finer independent RK4 agrees to 1e-5 rad and 0.01 mm,
+    artefact of the integration: a 4x finer independent RK4 agrees to 1e-5 rad and 0.01 mm,
     and the grasp point is reached within the tolerance in that motion too. (The optimizer's
     own grid is coarser: on the paper's C2 its 100 steps are 3e-4 rad off.)"""
     for case in ("C2", "C3"):

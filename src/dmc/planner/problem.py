@@ -93,15 +93,12 @@ INNER = 1.0 - 2e-4
 SCALE = {"arm": 0.01, "wheel": 10.0, "zeta": 0.01}  # typical rates [rad/s] of each profile
 MAX_OPT_STEPS = 200  # RK4 steps the optimizer integrates eq. (3) with (C2-C4)
 #: the decoded motion (the exported trajectory and the dense clearance check) is sampled, and
-#: for C2-C4 integrated by RK4, with at least this many steps per optimizer step: converged.
-#: Measured on the four chasers' own C2 and C4 plans and the package's C3 (2026-12-20), the
-#: largest difference from an integration 8x finer: 4e-7 rad (the paper's C2; 3e-8 at 10
-#: steps, 3e-4 rad on the optimizer's own grid), the others 7e-8 rad or less. At 10 steps the
-#: decoding took 9 ms of a 90 ms warm C2 re-solve (corner_mount); at 5, 4.5 ms.
-DENSE = 5
-#: ... and at least this many steps in all, so that a coarse optimizer grid's motion is
-#: converged too (C3 on 10 optimizer steps: 50 steps differ from 4,000 by 2e-6 rad)
-FINE_STEPS = 500
+#: for C2-C4 integrated by RK4, with at least this many steps per optimizer step: converged
+#: (on the four chasers' own C2 and C4 plans and the package's C3, within 3e-8 rad of an
+#: integration 4x finer; the optimizer's own grid is 3e-4 rad off on the paper's C2). The
+#: dense clearance check is made at these steps: 5 would halve the decoding (9 ms of a
+#: 90 ms warm C2 re-solve on corner_mount), but let a dip between check points go 4x deeper.
+DENSE = 10
 MEMO_SIZE = 8  # evaluations (and decoded motions) a problem keeps, the newest
 
 
@@ -361,10 +358,9 @@ class Problem:
 
     @property
     def substeps(self) -> int:
-        """Steps of the decoded motion per output interval: at least DENSE per optimizer step
-        and FINE_STEPS in all."""
+        """Steps of the decoded motion per output interval: at least DENSE per optimizer step."""
         n_out, n_opt = len(self.t) - 1, len(self.t_opt) - 1
-        return max(1, -(-max(DENSE * n_opt, FINE_STEPS) // n_out))
+        return max(1, -(-DENSE * n_opt // n_out))
 
     def fine_motion(self, x: Array) -> tuple[Array, Array]:
         """The decoded motion of x: times (M,) [s] (``substeps`` per output interval, so the
