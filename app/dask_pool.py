@@ -48,11 +48,10 @@ class DaskPool:
     """Every tab's solves on the Dask cluster at ``address``."""
 
     def __init__(self, address: str) -> None:
-        from distributed import Client
-
+        from dmc.sweep import connect_scheduler
         from dmc.sweep.rows import warm_up
 
-        self.client = Client(address, timeout="20s")
+        self.client = connect_scheduler(address)  # InputError naming it if none answers
         self.client.run(warm_up)  # model and compiled kernels, once per worker
         self._ids = itertools.count(1)
         self._tag = uuid.uuid4().hex[:8]

@@ -71,6 +71,53 @@ def test_bad_input_exits_2(tmp_path, args, needle):
     assert not (tmp_path / "x.csv").exists()
 
 
+def test_an_output_that_cannot_be_written_exits_2_before_any_work(tmp_path, monkeypatch, capsys):
+    """Every command's --out under a regular file (so not a folder) is refused, naming the
+    option and the file, before solving, reading or starting a cluster; an output that fails
+    while it is written (a full disk) exits 2 with the file and the reason, no traceback."""
+    from dmc import cli
+
+    (tmp_path / "afile").write_text("")
+    spec = tmp_path / "spec.json"
+    spec.write_text('{"base": {}, "grid": {"tau_max": [0.1]}}')
+    for args in (
+        ("plan", "--case", "C1", "--out", "afile/p.csv"),
+        ("reproduce", "--out", "afile/rep"),
+        ("sweep", str(spec), "--out", "afile/s.parquet"),
+        ("replay", "nope.csv", "--out", "afile/r.html"),
+    ):
+        r = run(*args, cwd=tmp_path)
+        assert r.returncode == 2, (args, r.stderr)
+        assert "--out: cannot write in 'afile" in r.stderr and "'afile' is a file" in r.stderr
+        assert "Traceback" not in r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "spec.json"]
+
+    def full_disk(path, *_):
+        raise OSError(28, "No space left on device", str(path))
+
+    monkeypatch.setattr(cli, "save_plan", full_disk)
+    out = tmp_path / "p.csv"
+    assert cli.main(["plan", "--case", "C1", "--out", str(out)]) == 2
+    assert f"dmc: error: {out}: No space left on device" in capsys.readouterr().err
+
+
+def test_sweep_names_a_scheduler_it_cannot_reach(tmp_path, monkeypatch, capsys):
+    """--scheduler with no port, or with no scheduler there, exits 2 naming the option and the
+    address (no traceback), and writes nothing."""
+    from dmc import cli
+
+    monkeypatch.setattr(sys.modules["dmc.sweep.engine"], "CONNECT_TIMEOUT_S", 1)
+    spec = tmp_path / "spec.json"
+    spec.write_text('{"base": {"case": "C1"}, "grid": {"tau_max": [0.1]}}')
+    out = tmp_path / "s.parquet"
+    for address, why in (("nowhere", "missing port number"), ("tcp://127.0.0.1:1", "Timed out")):
+        assert cli.main(["sweep", str(spec), "--out", str(out), "--scheduler", address]) == 2
+        err = capsys.readouterr().err
+        assert f"--scheduler: cannot connect to the Dask scheduler {address!r}" in err, err
+        assert why in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["spec.json"]
+
+
 def test_infeasible_exits_3_without_writing(tmp_path):
     r = run("plan", "--target", "4", "-4", "4", "--out", str(tmp_path / "x.csv"))
     assert r.returncode == 3
@@ -187,6 +234,7 @@ def test_reproduce_for_another_description_without_meshes(tmp_path):
     side = json.loads((tmp_path / "rep" / "paper_C2.json").read_text())
     assert side["urdf_name"] == "bare.urdf"
     r = run("replay", str(tmp_path / "rep" / "paper_C1.csv"), "--out", str(tmp_path / "r.html"))
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == 0, r.stderr  # the same kinematics: drawn on the package's chaser
+    assert "the plan is for bare.urdf" in r.stderr and "kinematics agree" in r.stderr
     r = run("reproduce", "--urdf", str(tmp_path / "nope.urdf"), "--out", str(tmp_path / "x"))
     assert r.returncode == 2 and "not found" in r.stderr

@@ -73,3 +73,13 @@ def test_a_sweep_from_the_panel_fills_in_on_the_cluster(cluster_dash):
     sw.start()
     _wait(lambda: len(sw.records) == 4, 180, "the sweep's 4 cells")
     assert {r["status"] for r in sw.records.values()} <= {"solved", "infeasible"}
+
+
+def test_a_scheduler_that_is_not_there_is_refused_before_serving(capsys):
+    """`dmc-dashboard --scheduler` with an address no scheduler answers at (here one with no
+    port) exits 2 naming it, before it listens."""
+    from app.main import main
+
+    assert main(["--port", "0", "--scheduler", "nowhere"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot connect to the Dask scheduler 'nowhere'" in err and "missing port" in err

@@ -51,6 +51,19 @@ def _rows(path: Path) -> list[dict[str, float]]:
         return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
 
 
+def _configuration(pm, r: dict[str, float]) -> np.ndarray:
+    """Pinocchio's configuration (free-flyer base, continuous wheels) of one CSV row."""
+    x = np.zeros(pm.nq)
+    x[:3] = [r["base_x"], r["base_y"], r["base_z"]]
+    x[3:7] = [r["base_qx"], r["base_qy"], r["base_qz"], r["base_qw"]]
+    for j in range(1, 8):
+        x[pm.joints[pm.getJointId(f"arm_joint{j}")].idx_q] = r[f"arm_q{j}"]
+    for j in range(1, 4):
+        i = pm.joints[pm.getJointId(f"rw_joint{j}")].idx_q
+        x[i : i + 2] = [np.cos(r[f"rw_q{j}"]), np.sin(r[f"rw_q{j}"])]
+    return x
+
+
 def test_file_is_self_contained_and_small(replay):
     _, out = replay
     text = out.read_text()
@@ -78,15 +91,7 @@ def test_drawn_poses_equal_the_csv(replay):
     assert len(data["t"]) == len(rows)
     for k in range(0, len(rows), 10):
         r = rows[k]
-        x = np.zeros(pm.nq)
-        x[:3] = [r["base_x"], r["base_y"], r["base_z"]]
-        x[3:7] = [r["base_qx"], r["base_qy"], r["base_qz"], r["base_qw"]]
-        for j in range(1, 8):
-            x[pm.joints[pm.getJointId(f"arm_joint{j}")].idx_q] = r[f"arm_q{j}"]
-        for j in range(1, 4):
-            i = pm.joints[pm.getJointId(f"rw_joint{j}")].idx_q
-            x[i : i + 2] = [np.cos(r[f"rw_q{j}"]), np.sin(r[f"rw_q{j}"])]
-        pin.forwardKinematics(pm, pd, x)
+        pin.forwardKinematics(pm, pd, _configuration(pm, r))
         for name, o in placed.items():
             M = pd.oMi[o.parentJoint] * o.placement
             np.testing.assert_allclose(bodies[name]["p"][k], M.translation, atol=2e-5)
@@ -137,6 +142,51 @@ def test_bad_files_are_refused_with_the_reason(replay, tmp_path, capsys):
     code, err = _run(["replay", str(csv_path), "--out", str(tmp_path / "r.png")], capsys)
     assert code == 2 and "--out" in err
     assert not (tmp_path / "r.html").exists()
+
+
+def test_a_plan_is_replayed_only_on_the_robot_it_is_for(
+    robot_plans, variant_models, tmp_path, capsys
+):
+    """A plan for another chaser is refused on the package's: its end effector is not where
+    the package's kinematics put it for the CSV's angles (the message names the description
+    the sidecar names, and --urdf); with --urdf it plays, its end effector drawn where
+    Pinocchio puts that description's. A sidecar without the robot's name (older files) is
+    refused the same way. A truncated CSV and a sidecar without a scenario are refused."""
+    model = variant_models["corner_mount"]
+    csv_path = save_plan(tmp_path / "corner.csv", robot_plans["corner_mount"]["C1"], model)
+    out = tmp_path / "r.html"
+    code, err = _run(["replay", str(csv_path), "--out", str(out)], capsys)
+    assert code == 2 and "m from where chaser.urdf puts it" in err
+    assert "the plan is for corner_mount.urdf (SHA-256" in err and "--urdf" in err
+    assert not out.exists()
+    on_it = ["--urdf", model.urdf_path, "--out", str(out)]
+    code, _ = _run(["replay", str(csv_path), *on_it], capsys)
+    assert code == 0
+    data, rows = _data(out.read_text()), _rows(csv_path)
+    pm = pin.buildModelFromUrdf(model.urdf_path, pin.JointModelFreeFlyer())
+    pd, ee = pm.createData(), pm.getFrameId("end_effector")
+    drawn = {b["name"]: b for b in data["bodies"]}["end_effector"]
+    for k in (0, 50, 100):
+        r = rows[k]
+        pin.framesForwardKinematics(pm, pd, _configuration(pm, r))
+        p = pd.oMf[ee].translation
+        np.testing.assert_allclose(p, [r["ee_x"], r["ee_y"], r["ee_z"]], atol=1e-9)
+        np.testing.assert_allclose(drawn["p"][k], p, atol=2e-5)
+    side_path = csv_path.with_suffix(".json")
+    side = json.loads(side_path.read_text())
+    del side["urdf_name"], side["urdf_sha256"]
+    side_path.write_text(json.dumps(side))
+    code, err = _run(["replay", str(csv_path), "--out", str(tmp_path / "l.html")], capsys)
+    assert code == 2 and "m from where chaser.urdf puts it" in err
+    assert "another robot description" in err
+    lines = csv_path.read_text().splitlines(keepends=True)
+    csv_path.write_text("".join(lines[:5]))
+    code, err = _run(["replay", str(csv_path), *on_it], capsys)
+    assert code == 2 and "4 samples from 0 to 3 s" in err and "101" in err
+    csv_path.write_text("".join(lines))
+    side_path.write_text("{}")
+    code, err = _run(["replay", str(csv_path), *on_it], capsys)
+    assert code == 2 and "no 'scenario'" in err
 
 
 def test_plays_offline_in_chromium(replay):

@@ -12,6 +12,7 @@ import json
 import math
 import re
 import sys
+import tempfile
 from pathlib import Path
 from typing import NoReturn
 
@@ -34,6 +35,7 @@ _FIELD_OPTION = {
     "clearance": "--clearance",
     "target_spin": "--target-spin",
     "match_orientation": "--match-orientation",
+    "scheduler": "--scheduler",
 }
 
 
@@ -195,6 +197,13 @@ def _parser() -> argparse.ArgumentParser:
     )
     rr.add_argument("csv", metavar="PLAN.csv", help="trajectory CSV (its JSON sidecar beside it)")
     rr.add_argument("--out", default="replay.html", metavar="REPLAY.html", help="page to write")
+    rr.add_argument(
+        "--urdf",
+        default=None,
+        metavar="PATH",
+        help="the robot description to draw the plan on (default: the package's "
+        "assets/chaser.urdf; a plan whose kinematics differ from it is refused)",
+    )
     return p
 
 
@@ -239,6 +248,24 @@ def _model(urdf: str | None) -> ChaserModel:
     return ChaserModel.from_urdf() if urdf is None else ChaserModel.from_urdf(urdf)
 
 
+def _writable(option: str, folder: Path) -> None:
+    """Refuse (naming the option) an output folder that cannot be made or written in, before
+    any work is done for it."""
+    here = folder
+    while not here.exists() and here != here.parent:
+        here = here.parent
+    if not here.is_dir():
+        raise InputError(option, f"cannot write in {str(folder)!r}: {str(here)!r} is a file")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise InputError(
+            option, f"cannot write in {str(folder)!r}: {exc.strerror or exc}"
+        ) from None
+
+
 def _spin(deg_s: list[float]) -> tuple[float, float, float]:
     """--target-spin [deg/s] -> rad/s, refused (naming the option) when out of range."""
     try:
@@ -255,6 +282,7 @@ def _cmd_plan(a: argparse.Namespace) -> int:
     if out.suffix != ".csv":
         raise InputError("--out", f"{a.out!r} must end in .csv")
     scenario = _scenario(a)
+    _writable("--out", out.parent)
     result = plan(model, scenario)
     save_plan(out, result, model)
     m, r = result.metrics, result.report
@@ -293,7 +321,9 @@ def _cmd_plan(a: argparse.Namespace) -> int:
 def _cmd_reproduce(a: argparse.Namespace) -> int:
     from dmc.report import write_report
 
-    path = write_report(a.out, _model(a.urdf))
+    model = _model(a.urdf)
+    _writable("--out", Path(a.out))
+    path = write_report(a.out, model)
     print(f"report: {path}")
     print(json.dumps({"report": str(path)}))
     return 0
@@ -311,6 +341,7 @@ def _cmd_sweep(a: argparse.Namespace) -> int:
         raise InputError("--batch", f"must be at least 1, got {a.batch}")
     spec = SweepSpec.from_file(a.spec)
     _model(a.urdf)  # refuse a bad description before starting a cluster
+    _writable("--out", out.parent)
     summary = run_sweep(
         spec, out, scheduler=a.scheduler, workers=a.workers, batch=a.batch, urdf=a.urdf
     )
@@ -338,12 +369,22 @@ def _cmd_sweep(a: argparse.Namespace) -> int:
 
 
 def _cmd_replay(a: argparse.Namespace) -> int:
-    from dmc.replay import write_replay
+    from dmc.replay import other_robot, write_replay
+    from dmc.trajectory import sidecar_path
 
     out = Path(a.out)
     if out.suffix.lower() not in (".html", ".htm"):
         raise InputError("--out", f"{a.out!r} must end in .html")
-    path = write_replay(a.csv, out)
+    model = _model(a.urdf)
+    _writable("--out", out.parent)
+    path = write_replay(a.csv, out, model)
+    side = json.loads(sidecar_path(a.csv).read_text())  # read and checked by write_replay
+    if (other := other_robot(model, side)) is not None:
+        print(
+            f"dmc: note: the plan is for {other}; drawn on {Path(model.urdf_path).name}, "
+            "whose kinematics agree with the CSV (its shapes may differ)",
+            file=sys.stderr,
+        )
     size = path.stat().st_size
     print(f"replay: {path} ({size / 1e6:.1f} MB, self-contained)")
     print(json.dumps({"replay": str(path), "bytes": size}))
@@ -373,6 +414,10 @@ def main(argv: list[str] | None = None) -> int:
         return 3
     except DmcError as exc:
         print(f"dmc: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # an output that became unwritable after the checks (disk full...)
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"dmc: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
 
 

@@ -179,28 +179,82 @@ def replay_html(model: ChaserModel, traj: Trajectory, side: dict[str, Any]) -> s
 
 def write_replay(csv_path: str | Path, out: str | Path, model: ChaserModel | None = None) -> Path:
     """Read ``PLAN.csv`` and its sidecar, write the replay page to ``out``; returns its path.
+    The page draws ``model`` (default the package's chaser): the plan must be for it, or for
+    a description with the same kinematics (:func:`check_plan_matches`).
 
     Raises:
-        TrajectoryFileError: the CSV or its sidecar is missing or malformed, or the sidecar's
-            scenario is invalid (the field, value and range named).
+        TrajectoryFileError: the CSV or its sidecar is missing or malformed, the sidecar's
+            scenario is invalid (the field, value and range named), or the CSV is not the
+            whole plan of that scenario on ``model``.
     """
     csv_path = Path(csv_path)
     traj, side = read_trajectory(csv_path)
-    if not side:
+    side_path = sidecar_path(csv_path)
+    if not side_path.exists():
         raise TrajectoryFileError(
-            f"{sidecar_path(csv_path)}: missing sidecar (the JSON file `dmc plan` writes beside "
+            f"{side_path}: missing sidecar (the JSON file `dmc plan` writes beside "
             "the CSV holds the scenario the replay needs)"
         )
-    if "scenario" not in side:
-        raise TrajectoryFileError(f"{sidecar_path(csv_path)}: no 'scenario' object in the sidecar")
+    if not isinstance(side, dict) or "scenario" not in side:
+        raise TrajectoryFileError(f"{side_path}: no 'scenario' object in the sidecar")
+    model = model or ChaserModel.from_urdf()
     try:
-        page = replay_html(model or ChaserModel.from_urdf(), traj, side)
+        scenario = check_scenario(scenario_from_sidecar(side), model)
     except InputError as exc:
-        raise TrajectoryFileError(f"{sidecar_path(csv_path)}: invalid scenario: {exc}") from None
+        raise TrajectoryFileError(f"{side_path}: invalid scenario: {exc}") from None
+    check_plan_matches(model, traj, scenario, csv_path, other_robot(model, side))
+    page = replay_html(model, traj, side)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(page, encoding="utf-8")
     return out
+
+
+#: [m] the CSV's end-effector positions and the model's kinematics of its angles may differ by
+#: this much (the CSV keeps every digit: a plan's own agree to 1e-15 m; a file rounded to 6
+#: significant digits stays within 1e-5 m)
+FK_TOL = 1e-4
+
+
+def other_robot(model: ChaserModel, side: dict[str, Any]) -> str | None:
+    """The robot description the sidecar names when it is not ``model``'s ("NAME (SHA-256
+    abc...)", by SHA-256), else None (the same, or a sidecar written before the robot was
+    recorded)."""
+    sha = side.get("urdf_sha256")
+    if not sha or not model.urdf_sha256 or sha == model.urdf_sha256:
+        return None
+    return f"{side.get('urdf_name', 'another description')} (SHA-256 {str(sha)[:12]}...)"
+
+
+def check_plan_matches(
+    model: ChaserModel,
+    traj: Trajectory,
+    scenario: Scenario,
+    csv_path: Path,
+    planned_for: str | None = None,
+) -> None:
+    """Refuse a CSV that is not the whole plan of its sidecar's scenario on ``model``: its
+    samples must run from 0 to t_f, as many as the scenario asks for, and its end-effector
+    positions must be the model's kinematics of its joint angles (within FK_TOL; the message
+    names ``planned_for``, the description the sidecar names, if it is another)."""
+    n, t_end = len(traj.t), float(traj.t[-1])
+    if n != scenario.n_samples or not np.isclose(t_end, scenario.t_f, rtol=1e-9, atol=1e-9):
+        raise TrajectoryFileError(
+            f"{csv_path}: {n} samples from 0 to {t_end:g} s, but its sidecar's scenario has "
+            f"{scenario.n_samples} to t_f = {scenario.t_f:g} s (a truncated or another file?)"
+        )
+    q = np.hstack([traj.q_arm, traj.q_rw])
+    poses = link_poses(model, q, matrix_from_wxyz(traj.base_wxyz), traj.base_pos)
+    ee = poses.p[:, model.body_names.index("end_effector")]
+    off = np.linalg.norm(ee - traj.ee_pos, axis=1)
+    k = int(np.argmax(off))
+    if off[k] > FK_TOL:
+        which = planned_for or "another robot description"
+        raise TrajectoryFileError(
+            f"{csv_path}: at t = {traj.t[k]:g} s its end effector is {off[k]:.3g} m from where "
+            f"{Path(model.urdf_path).name} puts it for the same angles: the plan is for "
+            f"{which} (pass it with --urdf)"
+        )
 
 
 _PAGE = """<!DOCTYPE html>

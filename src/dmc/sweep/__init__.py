@@ -5,7 +5,7 @@
 feasibility maps.
 """
 
-from dmc.sweep.engine import SweepSummary, run_sweep
+from dmc.sweep.engine import SweepSummary, connect_scheduler, run_sweep
 from dmc.sweep.spec import SweepSpec
 
-__all__ = ["SweepSpec", "SweepSummary", "run_sweep"]
+__all__ = ["SweepSpec", "SweepSummary", "connect_scheduler", "run_sweep"]

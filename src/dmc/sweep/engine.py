@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
+from dmc.errors import InputError
 from dmc.model import ChaserModel
 from dmc.sweep.rows import solve_batch, warm_up
 from dmc.sweep.spec import SweepSpec
@@ -99,11 +100,33 @@ class Progress:
             self.stream.flush()
 
 
+#: [s] how long a sweep waits for an existing scheduler to answer
+CONNECT_TIMEOUT_S = 20
+
+
+def connect_scheduler(scheduler: str):
+    """A Dask client of the existing scheduler at ``scheduler`` (``tcp://host:port``).
+
+    Raises:
+        InputError: (field "scheduler") the address is malformed, or no scheduler answers
+            there within CONNECT_TIMEOUT_S.
+    """
+    from dask.distributed import Client
+
+    try:
+        return Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S}s")
+    except (OSError, ValueError, TimeoutError) as exc:  # no scheduler there, or no address
+        raise InputError(
+            "scheduler",
+            f"cannot connect to the Dask scheduler {scheduler!r} (tcp://host:port): {exc}",
+        ) from None
+
+
 def _client(scheduler: str | None, workers: int):
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
-        return Client(scheduler, timeout="20s"), None
+        return connect_scheduler(scheduler), None
     cluster = LocalCluster(
         n_workers=workers,
         threads_per_worker=1,
@@ -135,7 +158,8 @@ def run_sweep(
         on_rows: called with each finished task's records (the dashboard's live map).
         progress: stream for the progress bar (default stderr; shown only on a terminal).
     Raises:
-        InputError: ``out`` holds the results of another sweep (or of another chaser).
+        InputError: ``out`` holds the results of another sweep (or of another chaser), or
+            no Dask scheduler answers at ``scheduler`` within CONNECT_TIMEOUT_S.
         ModelError: the description cannot be read or does not follow the contract.
     """
     t0 = time.perf_counter()
