@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 import subprocess
 import sys
@@ -106,7 +107,7 @@ def test_sweep_names_a_scheduler_it_cannot_reach(tmp_path, monkeypatch, capsys):
     address (no traceback), and writes nothing."""
     from dmc import cli
 
-    monkeypatch.setattr(sys.modules["dmc.sweep.engine"], "CONNECT_TIMEOUT_S", 1)
+    monkeypatch.setattr(importlib.import_module("dmc.sweep.engine"), "CONNECT_TIMEOUT_S", 1)
     spec = tmp_path / "spec.json"
     spec.write_text('{"base": {"case": "C1"}, "grid": {"tau_max": [0.1]}}')
     out = tmp_path / "s.parquet"
@@ -119,7 +120,8 @@ def test_sweep_names_a_scheduler_it_cannot_reach(tmp_path, monkeypatch, capsys):
 
 
 def test_infeasible_exits_3_without_writing(tmp_path):
-    r = run("plan", "--target", "4", "-4", "4", "--out", str(tmp_path / "x.csv"))
+    """... not even the folder --out names."""
+    r = run("plan", "--target", "4", "-4", "4", "--out", str(tmp_path / "new" / "x.csv"))
     assert r.returncode == 3
     assert "out of reach" in r.stderr and "m away" in r.stderr
     assert list(tmp_path.iterdir()) == []

@@ -250,15 +250,15 @@ def _model(urdf: str | None) -> ChaserModel:
 
 def _writable(option: str, folder: Path) -> None:
     """Refuse (naming the option) an output folder that cannot be made or written in, before
-    any work is done for it."""
+    any work is done for it: its nearest existing folder must take a file (a temporary one,
+    gone at once; nothing is created for a request that then finds no plan)."""
     here = folder
     while not here.exists() and here != here.parent:
         here = here.parent
     if not here.is_dir():
         raise InputError(option, f"cannot write in {str(folder)!r}: {str(here)!r} is a file")
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=folder):
+        with tempfile.TemporaryFile(dir=here):
             pass
     except OSError as exc:
         raise InputError(
