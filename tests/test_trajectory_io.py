@@ -153,3 +153,25 @@ def test_a_malformed_recorded_hessian_is_refused_by_name():
     ):
         with pytest.raises(InputError, match=f"initial_hessian.*{why}"):
             warm_start_from_sidecar({"initial_guess": x0, "initial_hessian": bad})
+
+
+def test_a_write_that_fails_leaves_the_old_file_and_no_partial_one(tmp_path, monkeypatch):
+    """Every file the commands write goes through ``atomic_write``: when the write fails
+    (here the final rename, as on a full disk), the file keeps its old text and no temporary
+    file is left beside it."""
+    import dmc.trajectory as io_mod
+
+    page = tmp_path / "replay.html"
+    page.write_text("old")
+
+    def full_disk(*_):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(io_mod.os, "replace", full_disk)
+    with pytest.raises(OSError, match="No space left"):
+        io_mod.atomic_write(page, "new φ̇ " * 1000)
+    assert page.read_text() == "old"
+    assert [p.name for p in tmp_path.iterdir()] == ["replay.html"]
+    monkeypatch.undo()
+    io_mod.atomic_write(page, "new φ̇")
+    assert page.read_text(encoding="utf-8") == "new φ̇"

@@ -40,7 +40,7 @@ from dmc.model import ChaserModel
 from dmc.planner.scenario import Scenario, check_scenario
 from dmc.rotations import matrix_from_wxyz
 from dmc.target import target_pose
-from dmc.trajectory import Trajectory, read_trajectory, sidecar_path
+from dmc.trajectory import Trajectory, atomic_write, read_trajectory, sidecar_path
 
 MAX_FACES = 400  # per body mesh in the file
 COLORS = {
@@ -205,8 +205,7 @@ def write_replay(csv_path: str | Path, out: str | Path, model: ChaserModel | Non
     check_plan_matches(model, traj, scenario, csv_path, other_robot(model, side))
     page = replay_html(model, traj, side)
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(page, encoding="utf-8")
+    atomic_write(out, page)
     return out
 
 

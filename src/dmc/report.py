@@ -20,6 +20,7 @@ from dmc.errors import InfeasiblePlanError
 from dmc.export import save_plan
 from dmc.model import ChaserModel
 from dmc.planner import PAPER_SCENARIO, PlanResult, plan
+from dmc.trajectory import atomic_write
 
 #: Table 2 of the paper.
 PAPER_TABLE2 = {
@@ -245,5 +246,5 @@ gradients; see benchmarks/bench_plan.py).</p>
 <h2>Figures (flyable plans; the second clearance figure is the blind plans')</h2>{"".join(parts)}
 </body></html>"""
     path = out / "report.html"
-    path.write_text(doc)
+    atomic_write(path, doc)
     return path

@@ -179,11 +179,13 @@ class Trajectory:
         return buf.getvalue()
 
 
-def _atomic_write(path: Path, text: str) -> None:
+def atomic_write(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file beside it, renamed over ``path``
+    when whole: a reader (or a full disk) never sees a partial file. Makes the folder."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "w", newline="") as fh:
+        with os.fdopen(fd, "w", newline="", encoding="utf-8") as fh:
             fh.write(text)
         umask = os.umask(0)
         os.umask(umask)
@@ -205,8 +207,8 @@ def write_trajectory(path: str | Path, traj: Trajectory, sidecar: dict[str, Any]
     if path.suffix != ".csv":
         raise TrajectoryFileError(f"{path}: a trajectory file must end in .csv")
     side = json.dumps(sidecar, indent=2, default=_json_default)
-    _atomic_write(sidecar_path(path), side + "\n")
-    _atomic_write(path, traj.to_csv_text())
+    atomic_write(sidecar_path(path), side + "\n")
+    atomic_write(path, traj.to_csv_text())
     return path
 
 

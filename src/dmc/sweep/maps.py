@@ -21,6 +21,7 @@ from plotly.subplots import make_subplots
 
 from dmc.errors import InputError
 from dmc.sweep.spec import SweepSpec
+from dmc.trajectory import atomic_write
 
 #: status map categories, in colour order
 CATEGORIES = (
@@ -179,6 +180,5 @@ def write_maps(results: str | Path, out: str | Path) -> Path:
     """Write the maps of RESULTS.parquet to a self-contained HTML page."""
     table, spec = read_results(results)
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    sweep_figure(table, spec).write_html(out, include_plotlyjs=True, full_html=True)
+    atomic_write(out, sweep_figure(table, spec).to_html(include_plotlyjs=True, full_html=True))
     return out
