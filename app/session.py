@@ -36,7 +36,7 @@ from app.sweep_panel import SweepPanel
 from app.tour import HOME_VIEW, Tour
 from dmc import PAPER_SCENARIO, ChaserModel, DmcError, InputError, Scenario, Trajectory
 from dmc.capture import target_motion
-from dmc.export import scenario_from_sidecar, warm_start_from_sidecar
+from dmc.export import other_robot, scenario_from_sidecar, warm_start_from_sidecar
 from dmc.planner.scenario import CASE_DESCRIPTIONS, check_scenario
 from dmc.replay import replay_html
 
@@ -268,12 +268,23 @@ class Session:
         try:
             text = uploaded.content.decode("utf-8")
             s = scenario_from_sidecar(text)
-            start = warm_start_from_sidecar(json.loads(text))
+            data = json.loads(text)
+            start = warm_start_from_sidecar(data)
             check_inputs(input_values(s))
         except (InputError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             self._notify("Scenario not loaded", f"{uploaded.name}: {exc}", "red")
             return
-        self._notify("Scenario loaded", uploaded.name, "green")
+        other = other_robot(self.model, data) if isinstance(data, dict) else None
+        if other is None:
+            self._notify("Scenario loaded", uploaded.name, "green")
+        else:  # solved for this tab's chaser, which is not the one the file was planned for
+            here = Path(self.model.urdf_path).name
+            self._notify(
+                "Scenario loaded for another chaser",
+                f"{uploaded.name} was planned for {other}; it is solved here for {here} "
+                "(Load chaser URDF to plan for that robot)",
+                "yellow",
+            )
         self.apply_scenario(s, None if start is None else _warm_message(start.x, start.hessian))
 
     def _on_urdf_upload(self, uploaded: Any) -> None:

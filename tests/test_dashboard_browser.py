@@ -209,6 +209,13 @@ def test_scenario_json_round_trip_through_upload(browser, dash, tmp_path):
     _wait(lambda: s2.result["scenario"] == session.result["scenario"], what="the uploaded plan")
     a, b = np.asarray(s2.result["table"]), np.asarray(session.result["table"])
     np.testing.assert_allclose(a, b, atol=1e-9)  # the same plan
+    side = json.loads(saved.read_text())  # the same scenario, from another chaser's plan
+    side.update(urdf_name="corner_mount.urdf", urdf_sha256="ab" * 32)
+    theirs = tmp_path / "theirs.json"
+    theirs.write_text(json.dumps(side))
+    page2.locator('input[type="file"]').first.set_input_files(str(theirs))
+    page2.get_by_text("Scenario loaded for another chaser").first.wait_for(timeout=10_000)
+    page2.get_by_text("planned for corner_mount.urdf (SHA-256 ababababab").first.wait_for()
     bad = tmp_path / "bad.json"
     bad.write_text('{"scenario": {"tau_max": "lots"}}')
     page2.locator('input[type="file"]').first.set_input_files(str(bad))

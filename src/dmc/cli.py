@@ -369,7 +369,8 @@ def _cmd_sweep(a: argparse.Namespace) -> int:
 
 
 def _cmd_replay(a: argparse.Namespace) -> int:
-    from dmc.replay import other_robot, write_replay
+    from dmc.export import other_robot
+    from dmc.replay import write_replay
     from dmc.trajectory import sidecar_path
 
     out = Path(a.out)

@@ -49,6 +49,16 @@ def sidecar(result: PlanResult, model: ChaserModel | None = None) -> dict[str, A
     return out
 
 
+def other_robot(model: ChaserModel, side: dict[str, Any]) -> str | None:
+    """The robot description the sidecar names when it is not ``model``'s ("NAME (SHA-256
+    abc...)", by SHA-256), else None (the same, or a sidecar written before the robot was
+    recorded)."""
+    sha = side.get("urdf_sha256")
+    if not sha or not model.urdf_sha256 or sha == model.urdf_sha256:
+        return None
+    return f"{side.get('urdf_name', 'another description')} (SHA-256 {str(sha)[:12]}...)"
+
+
 def capture_block(result: PlanResult) -> dict[str, Any]:
     """The sidecar's ``capture`` block (contract, "Tumbling target"): the gripper's approach
     axis in its own frame, the fixture's approach direction at t_f (unit vectors, inertial

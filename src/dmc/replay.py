@@ -33,7 +33,7 @@ import trimesh
 from dmc.body_meshes import body_mesh
 from dmc.charts import joint_rates, wheel_torques
 from dmc.errors import InputError, TrajectoryFileError
-from dmc.export import scenario_from_sidecar
+from dmc.export import other_robot, scenario_from_sidecar
 from dmc.geometry import primitive_trimesh
 from dmc.kinematics import link_poses
 from dmc.model import ChaserModel
@@ -213,16 +213,6 @@ def write_replay(csv_path: str | Path, out: str | Path, model: ChaserModel | Non
 #: this much (the CSV keeps every digit: a plan's own agree to 1e-15 m; a file rounded to 6
 #: significant digits stays within 1e-5 m)
 FK_TOL = 1e-4
-
-
-def other_robot(model: ChaserModel, side: dict[str, Any]) -> str | None:
-    """The robot description the sidecar names when it is not ``model``'s ("NAME (SHA-256
-    abc...)", by SHA-256), else None (the same, or a sidecar written before the robot was
-    recorded)."""
-    sha = side.get("urdf_sha256")
-    if not sha or not model.urdf_sha256 or sha == model.urdf_sha256:
-        return None
-    return f"{side.get('urdf_name', 'another description')} (SHA-256 {str(sha)[:12]}...)"
 
 
 def check_plan_matches(
