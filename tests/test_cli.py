@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import importlib
 import json
+import os
 import subprocess
 import sys
 
@@ -102,20 +102,21 @@ def test_an_output_that_cannot_be_written_exits_2_before_any_work(tmp_path, monk
     assert f"dmc: error: {out}: No space left on device" in capsys.readouterr().err
 
 
-def test_sweep_names_a_scheduler_it_cannot_reach(tmp_path, monkeypatch, capsys):
-    """--scheduler with no port, or with no scheduler there, exits 2 naming the option and the
+def test_sweep_names_a_scheduler_it_cannot_reach(tmp_path):
+    """--scheduler with no port, or with no scheduler there (Dask's connect timeout set to
+    1 s the way a user sets it, in the environment), exits 2 naming the option and the
     address (no traceback), and writes nothing."""
-    from dmc import cli
-
-    monkeypatch.setattr(importlib.import_module("dmc.sweep.engine"), "CONNECT_TIMEOUT_S", 1)
     spec = tmp_path / "spec.json"
     spec.write_text('{"base": {"case": "C1"}, "grid": {"tau_max": [0.1]}}')
-    out = tmp_path / "s.parquet"
-    for address, why in (("nowhere", "missing port number"), ("tcp://127.0.0.1:1", "Timed out")):
-        assert cli.main(["sweep", str(spec), "--out", str(out), "--scheduler", address]) == 2
-        err = capsys.readouterr().err
-        assert f"--scheduler: cannot connect to the Dask scheduler {address!r}" in err, err
-        assert why in err
+    env = {**os.environ, "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "1s"}
+    for address, why in (("nowhere", "missing port number"), ("tcp://127.0.0.1:1", "after 1 s")):
+        r = subprocess.run(
+            [sys.executable, "-m", "dmc.cli", "sweep", "spec.json", "--scheduler", address],
+            capture_output=True, text=True, cwd=tmp_path, env=env, timeout=120,
+        )  # fmt: skip
+        assert r.returncode == 2, r.stderr
+        assert f"--scheduler: cannot connect to the Dask scheduler {address!r}" in r.stderr
+        assert why in r.stderr and "Traceback" not in r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["spec.json"]
 
 

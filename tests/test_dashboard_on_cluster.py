@@ -75,11 +75,16 @@ def test_a_sweep_from_the_panel_fills_in_on_the_cluster(cluster_dash):
     assert {r["status"] for r in sw.records.values()} <= {"solved", "infeasible"}
 
 
-def test_a_scheduler_that_is_not_there_is_refused_before_serving(capsys):
+def test_a_scheduler_that_is_not_there_is_refused_before_serving():
     """`dmc-dashboard --scheduler` with an address no scheduler answers at (here one with no
     port) exits 2 naming it, before it listens."""
-    from app.main import main
+    import subprocess
+    import sys
 
-    assert main(["--port", "0", "--scheduler", "nowhere"]) == 2
-    err = capsys.readouterr().err
-    assert "cannot connect to the Dask scheduler 'nowhere'" in err and "missing port" in err
+    r = subprocess.run(
+        [sys.executable, "-m", "app.main", "--port", "0", "--scheduler", "nowhere"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 2, r.stderr
+    assert "cannot connect to the Dask scheduler 'nowhere'" in r.stderr
+    assert "missing port" in r.stderr and "Traceback" not in r.stderr

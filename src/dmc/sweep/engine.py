@@ -100,21 +100,20 @@ class Progress:
             self.stream.flush()
 
 
-#: [s] how long a sweep waits for an existing scheduler to answer
-CONNECT_TIMEOUT_S = 20
-
-
 def connect_scheduler(scheduler: str):
-    """A Dask client of the existing scheduler at ``scheduler`` (``tcp://host:port``).
+    """A Dask client of the existing scheduler at ``scheduler`` (``tcp://host:port``), waiting
+    for it as long as Dask's own setting says (``distributed.comm.timeouts.connect``: 30 s
+    by default; ``DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT=5s`` in the environment, say).
 
     Raises:
         InputError: (field "scheduler") the address is malformed, or no scheduler answers
-            there within CONNECT_TIMEOUT_S.
+            there within that time.
     """
+    import dask
     from dask.distributed import Client
 
     try:
-        return Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S}s")
+        return Client(scheduler, timeout=dask.config.get("distributed.comm.timeouts.connect"))
     except (OSError, ValueError, TimeoutError) as exc:  # no scheduler there, or no address
         raise InputError(
             "scheduler",
@@ -159,7 +158,7 @@ def run_sweep(
         progress: stream for the progress bar (default stderr; shown only on a terminal).
     Raises:
         InputError: ``out`` holds the results of another sweep (or of another chaser), or
-            no Dask scheduler answers at ``scheduler`` within CONNECT_TIMEOUT_S.
+            no Dask scheduler answers at ``scheduler`` (:func:`connect_scheduler`).
         ModelError: the description cannot be read or does not follow the contract.
     """
     t0 = time.perf_counter()
