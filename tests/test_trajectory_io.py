@@ -156,10 +156,10 @@ def test_a_malformed_recorded_hessian_is_refused_by_name():
 
 
 def test_a_write_that_fails_leaves_the_old_file_and_no_partial_one(tmp_path, monkeypatch):
-    """Every file the commands write goes through ``atomic_write``: when the write fails
+    """Every file the commands write goes through ``dmc.files.atomic_write``: when it fails
     (here the final rename, as on a full disk), the file keeps its old text and no temporary
     file is left beside it."""
-    import dmc.trajectory as io_mod
+    import dmc.files as io_mod
 
     page = tmp_path / "replay.html"
     page.write_text("old")

@@ -34,13 +34,14 @@ from dmc.body_meshes import body_mesh
 from dmc.charts import joint_rates, wheel_torques
 from dmc.errors import InputError, TrajectoryFileError
 from dmc.export import other_robot, scenario_from_sidecar
+from dmc.files import atomic_write
 from dmc.geometry import primitive_trimesh
 from dmc.kinematics import link_poses
 from dmc.model import ChaserModel
 from dmc.planner.scenario import Scenario, check_scenario
 from dmc.rotations import matrix_from_wxyz
 from dmc.target import target_pose
-from dmc.trajectory import Trajectory, atomic_write, read_trajectory, sidecar_path
+from dmc.trajectory import Trajectory, read_trajectory, sidecar_path
 
 MAX_FACES = 400  # per body mesh in the file
 COLORS = {

@@ -18,9 +18,9 @@ import plotly.io as pio
 from dmc import charts
 from dmc.errors import InfeasiblePlanError
 from dmc.export import save_plan
+from dmc.files import atomic_write
 from dmc.model import ChaserModel
 from dmc.planner import PAPER_SCENARIO, PlanResult, plan
-from dmc.trajectory import atomic_write
 
 #: Table 2 of the paper.
 PAPER_TABLE2 = {

@@ -12,8 +12,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
-import tempfile
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -22,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dmc.errors import TrajectoryFileError
+from dmc.files import atomic_write
 
 #: The columns of the paper's state (the first 37 of every CSV).
 LEGACY_COLUMNS: tuple[str, ...] = (
@@ -177,23 +176,6 @@ class Trajectory:
         for row in self.table():
             buf.write(",".join(repr(float(x)) for x in row) + "\n")
         return buf.getvalue()
-
-
-def atomic_write(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file beside it, renamed over ``path``
-    when whole: a reader (or a full disk) never sees a partial file. Makes the folder."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", newline="", encoding="utf-8") as fh:
-            fh.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a trajectory is an ordinary file
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def sidecar_path(csv_path: str | Path) -> Path:

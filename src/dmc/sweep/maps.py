@@ -20,8 +20,8 @@ import pyarrow.parquet as pq
 from plotly.subplots import make_subplots
 
 from dmc.errors import InputError
+from dmc.files import atomic_write
 from dmc.sweep.spec import SweepSpec
-from dmc.trajectory import atomic_write
 
 #: status map categories, in colour order
 CATEGORIES = (
