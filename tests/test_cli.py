@@ -136,6 +136,43 @@ def test_reproduce_writes_report(tmp_path):
     assert html.count("plotly-graph-div") >= 6
     for c in ("C1", "C2", "C3"):
         assert (tmp_path / f"paper_{c}.csv").exists()
+    assert "above the chaser's top face" in html  # the package's own reasons
+
+
+def test_reproduce_for_another_chaser_says_why_a_case_has_no_plan(tmp_path):
+    """`dmc reproduce --urdf` on corner_mount at its own grasp point: C3's three joints do not
+    reach it, so the report is written with the other five plans and C3's rows say why; its
+    numbers are those of the CSVs it writes (the path length summed from the CSV's end-effector
+    samples), and the package's chaser-specific explanation is left out."""
+    from dmc.chaser_variants import write_variants
+
+    urdf = write_variants(tmp_path / "urdf")[0]
+    assert urdf.name == "corner_mount.urdf"
+    out = tmp_path / "rep"
+    target = ("3.2128", "-0.9290", "2.2680")
+    r = run("reproduce", "--urdf", str(urdf), "--target", *target, "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout.strip().splitlines()[-1])
+    assert summary["plans"] == 5 and sorted(summary["no_plan"]) == ["C3 blind", "C3 flyable"]
+    assert "out of reach with only joints [1, 2, 3]" in summary["no_plan"]["C3 flyable"]
+    assert (
+        "dmc: no plan for C3 flyable: target [3.2128, -0.929, 2.268] m is out of reach" in r.stderr
+    )
+    html = (out / "report.html").read_text()
+    assert "with corner_mount.urdf" in html and "the paper's, with another grasp point" in html
+    assert html.count("<b>no plan</b>: target [3.2128, -0.929, 2.268] m is out of reach") == 2
+    assert "above the chaser's top face" not in html
+    assert html.count("not tested: C3 has no plan") == 4
+    assert not (out / "paper_C3.csv").exists() and not (out / "blind_C3.csv").exists()
+    for name in ("paper_C1", "paper_C2", "paper_C4", "blind_C1", "blind_C2"):
+        rows = np.genfromtxt(out / f"{name}.csv", delimiter=",", names=True)
+        ee = np.column_stack([rows["ee_x"], rows["ee_y"], rows["ee_z"]])
+        assert np.linalg.norm(ee[-1] - np.array(target, float)) < 1e-3
+        polyline = float(np.linalg.norm(np.diff(ee, axis=0), axis=1).sum())
+        side = json.loads((out / f"{name}.json").read_text())
+        length = side["metrics"]["path_length_m"]
+        assert abs(polyline - length) < 2e-3 * length, name
+        assert f"{length:.4f}" in html
 
 
 def test_clearance_option_and_collision_refusals(tmp_path):

@@ -171,6 +171,22 @@ def _parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("reproduce", help="rerun the paper's section 5 and write an HTML report")
     rp.add_argument("--out", default="reproduce", metavar="DIR", help="output folder")
     rp.add_argument("--urdf", default=None, metavar="PATH", help=urdf_help)
+    rp.add_argument(
+        "--target",
+        nargs=3,
+        type=float,
+        metavar=("X", "Y", "Z"),
+        default=None,
+        help="another grasp point [m] (default the paper's: another chaser may need its own)",
+    )
+    rp.add_argument(
+        "--q0-deg",
+        nargs=7,
+        type=float,
+        metavar="Q",
+        default=None,
+        help="other initial arm angles [deg] (default the paper's)",
+    )
     sw = sub.add_parser("sweep", help="solve a grid of scenarios on a Dask cluster -> Parquet")
     sw.add_argument("spec", metavar="SPEC.json", help='{"base": {...}, "grid": {FIELD: [...]}}')
     sw.add_argument("--out", default="sweep.parquet", metavar="RESULTS.parquet")
@@ -207,15 +223,20 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _check_vector(option: str, vals: list[float], key: str) -> None:
+    """Refuse (naming the option) a vector option that is not finite or out of its range."""
+    lo, hi = LIMITS[key]
+    if not all(math.isfinite(v) for v in vals):
+        raise InputError(option, f"must be finite numbers, got {vals}")
+    if any(v < lo or v > hi for v in vals):
+        raise InputError(option, f"{vals} is outside the allowed range [{lo}, {hi}] per axis")
+
+
 def _scenario(a: argparse.Namespace):
     if a.case not in CASES:
         raise InputError("--case", f"{a.case!r} is not one of {list(CASES)}")
-    checks = [("--target", a.target, LIMITS["target"]), ("--vfinal", a.vfinal, LIMITS["v_final"])]
-    for opt, vals, (lo, hi) in checks:
-        if not all(math.isfinite(v) for v in vals):
-            raise InputError(opt, f"must be finite numbers, got {vals}")
-        if any(v < lo or v > hi for v in vals):
-            raise InputError(opt, f"{vals} is outside the allowed range [{lo}, {hi}] per axis")
+    _check_vector("--target", a.target, "target")
+    _check_vector("--vfinal", a.vfinal, "v_final")
     for opt, val, key in (
         ("--tau-max", a.tau_max, "tau_max"),
         ("--tf", a.tf, "t_f"),
@@ -322,10 +343,24 @@ def _cmd_reproduce(a: argparse.Namespace) -> int:
     from dmc.report import write_report
 
     model = _model(a.urdf)
+    kw: dict = {}
+    if a.target is not None:
+        _check_vector("--target", a.target, "target")
+        kw["target"] = tuple(a.target)
+    if a.q0_deg is not None:
+        kw["q0_arm"] = tuple(math.radians(v) for v in a.q0_deg)
+    scenario = PAPER_SCENARIO.with_(**kw)
     _writable("--out", Path(a.out))
-    path = write_report(a.out, model)
-    print(f"report: {path}")
-    print(json.dumps({"report": str(path)}))
+    path, refused = write_report(a.out, model, scenario)
+    for which, why in refused.items():
+        print(f"dmc: no plan for {which}: {why}", file=sys.stderr)
+    found = 7 - len(refused)
+    print(
+        f"report: {path} ({found} of 7 plans; the others' rows say why)"
+        if refused
+        else f"report: {path}"
+    )
+    print(json.dumps({"report": str(path), "plans": found, "no_plan": refused}))
     return 0
 
 
