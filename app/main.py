@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     pass
 from app.session import Session
 from app.tour import HOME_VIEW
-from dmc import PAPER_SCENARIO, ChaserModel, DmcError
+from dmc import PAPER_SCENARIO, ChaserModel, DmcError, InputError
 from dmc.cli import whole_number
 
 
@@ -171,7 +171,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         dash = Dashboard(a.host, a.port, a.workers, a.scheduler, a.urdf)
     except (PortInUseError, DmcError) as exc:
-        print(f"dmc-dashboard: error: {exc}", file=sys.stderr)
+        text = str(exc)
+        if isinstance(exc, InputError) and exc.field == "scheduler":
+            text = "--" + text  # named as the option, as the other errors are
+        print(f"dmc-dashboard: error: {text}", file=sys.stderr)
         return 2
     ready = dash.default_plan(timeout=30.0) is not None
     print(

@@ -86,5 +86,5 @@ def test_a_scheduler_that_is_not_there_is_refused_before_serving():
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert r.returncode == 2, r.stderr
-    assert "cannot connect to the Dask scheduler 'nowhere'" in r.stderr
+    assert "error: --scheduler: cannot connect to the Dask scheduler 'nowhere'" in r.stderr
     assert "missing port" in r.stderr and "Traceback" not in r.stderr
