@@ -78,7 +78,7 @@ def sweep_figure(table: Any, spec: SweepSpec, compact: bool = False) -> go.Figur
     else:
         fig = make_subplots(
             rows=2, cols=2, subplot_titles=["plan found? (else: the failing constraint)"]
-            + [t for _, t in VALUE_MAPS], horizontal_spacing=0.2, vertical_spacing=0.14,
+            + [t for _, t in VALUE_MAPS], horizontal_spacing=0.3, vertical_spacing=0.14,
         )  # fmt: skip
     cells: list[Any] = [{}] * 4 if compact else [
         {"row": r, "col": c} for r, c in ((1, 1), (1, 2), (2, 1), (2, 2))
@@ -109,7 +109,7 @@ def sweep_figure(table: Any, spec: SweepSpec, compact: bool = False) -> go.Figur
             go.Heatmap(
                 x=list(xv), y=list(yv), z=Z, text=text, hoverinfo="x+y+text",
                 zmin=-0.5, zmax=len(CATEGORIES) - 0.5, colorscale=_discrete_scale(),
-                colorbar={"x": 1.0 if compact else 0.44, "y": 0.5 if compact else 0.79,
+                colorbar={"x": 1.0 if compact else 0.37, "y": 0.5 if compact else 0.79,
                           "len": 1.0 if compact else 0.45, "ticktext": list(CATEGORIES),
                           "tickvals": list(range(len(CATEGORIES)))},
                 visible=visible, name="status",
@@ -117,7 +117,7 @@ def sweep_figure(table: Any, spec: SweepSpec, compact: bool = False) -> go.Figur
             **cells[0],
         )  # fmt: skip
         for (k, label), cell, cb in zip(
-            VALUE_MAPS, cells[1:], ((1.0, 0.79), (0.44, 0.21), (1.0, 0.21)), strict=True
+            VALUE_MAPS, cells[1:], ((1.0, 0.79), (0.37, 0.21), (1.0, 0.21)), strict=True
         ):
             fig.add_trace(
                 go.Heatmap(
