@@ -111,7 +111,13 @@ def _with_cursor(fig: go.Figure) -> dict[str, Any]:
         type="line", xref="x", yref="paper", x0=0, x1=0, y0=0, y1=1,
         line={"color": "#222", "width": 2, "dash": "dot"},
     )  # fmt: skip
-    fig.update_layout(height=None, autosize=True, font={"size": 16}, title={"font": {"size": 20}})
+    # the legend under the axes, not beside the title: on a 1024 px projector the two
+    # share one line and overlap
+    fig.update_layout(
+        height=None, autosize=True, font={"size": 16}, title={"font": {"size": 20}},
+        legend={"orientation": "h", "x": 0, "xanchor": "left", "y": -0.27, "yanchor": "top"},
+        margin={"l": 60, "r": 15, "t": 40, "b": 50},
+    )  # fmt: skip
     spec = json.loads(fig.to_json())
     return {"figure": spec, "cursor": len(spec["layout"]["shapes"]) - 1}
 
