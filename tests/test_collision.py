@@ -479,23 +479,43 @@ def test_screening_prefilter_keeps_every_near_item(model, case, rng):
         assert np.array_equal(screen_items(prob, x), np.argwhere(wide))
 
 
-def test_a_request_no_other_start_plans_is_planned_from_a_perturbed_start(model, tmp_path):
+def test_c4_plans_near_the_limit_of_the_clearance_where_it_answered_no_plan(model, tmp_path):
+    """C4 near the paper's grasp point, (1.8189, -1.7341, 1.6678) m, final velocity (6.9, 7.3,
+    -1.2) mm/s, 6.5 cm clearance: every start had ended 1.6-3.5 mm short of the grasp point
+    with link6 near the target, and the answer was "no plan" (22.8 s; C1 likewise, 14.5 s),
+    though with 6.4 cm C1 plans a motion that keeps 6.83 cm on the exact shapes: the
+    optimizer's sphere chains ask up to 5 mm more than the shapes need. With the clearance
+    kept on the exact shapes only, C4 plans; checked from the CSV with coal on the meshes."""
+    from dmc.planner.solve import TIGHT
+
+    s = PAPER_SCENARIO.with_(
+        case="C4", target=(1.8189, -1.7341, 1.6678), v_final=(6.9e-3, 7.3e-3, -1.2e-3),
+        clearance=0.065,
+    )  # fmt: skip
+    res = plan(model, s)
+    assert f"by {TIGHT}" in res.report.message
+    assert_flyable_from_csv(model, res, tmp_path / "c4.csv")
+
+
+def test_a_request_the_spheres_leave_without_a_plan_is_planned_on_the_exact_shapes(model, tmp_path):
     """The paper's C2 at (1.7851, -1.7904, 1.6878), 2.1 cm from its grasp point: from the case's
     initial guess, the flyable C1 plan's path and the guess with the wider screen the runs
     end with no plan (at a local minimum of the violation: the torque limit over by 0.16 %,
-    measured); the guess moved by 0.05 times the second of the fixed normal draws plans it,
-    where "no plan" had been the answer after every start (13-23 s, measured). The plan,
-    checked from the exported CSV alone: coal on the project's meshes, placed by Pinocchio,
-    keeps the margin (less 1 mm); the end effector at t_f from the joint angles
-    and the fixed centre of mass; the limits (7), (8)."""
-    from dmc.planner.solve import PERTURBED
+    measured); "no plan" had been the answer after every start (13-23 s, measured), then a
+    perturbed start's plan. With the clearance kept on the exact shapes only (the optimizer's
+    sphere chains, which stand out of them by up to 5 mm, given that much less), from the
+    closest of those runs' last iterates, it plans. The plan, checked from the exported CSV
+    alone: coal on the project's meshes, placed by Pinocchio, keeps the margin (less 1 mm);
+    the end effector at t_f from the joint angles and the fixed centre of mass; the limits
+    (7), (8)."""
+    from dmc.planner.solve import TIGHT
 
     s = PAPER_SCENARIO.with_(case="C2", target=(1.7851, -1.7904, 1.6878))
     res = plan(model, s)
-    assert f"by {PERTURBED} (draw 2 of 4) (none found from the case's initial guess" in (
+    assert f"by {TIGHT}, from the closest plan so far (none found from the case's initial" in (
         res.report.message
     )
-    assert_flyable_from_csv(model, res, tmp_path / "perturbed.csv")
+    assert_flyable_from_csv(model, res, tmp_path / "exact_shapes.csv")
 
 
 def test_a_request_on_another_grid_is_planned_from_the_default_grids_plan(model, tmp_path):

@@ -332,7 +332,7 @@ def test_a_start_that_falls_back_to_the_straight_path_is_solved_once(model, case
     m with a final velocity of (6.9, 7.3, -1.2) mm/s, where C1 plans only from a perturbed
     start, solved the straight path twice before "no plan".) Every run here fails, so that
     ``plan`` goes through all its starts; each must differ from the others in its x0, its
-    clearance screen or its optimizer."""
+    clearance screen, its clearance margin or its optimizer."""
     import sys
 
     from dmc.planner.solve import NO_FLYABLE, SolverReport, one_blas_thread
@@ -346,7 +346,7 @@ def test_a_start_that_falls_back_to_the_straight_path_is_solved_once(model, case
     )
 
     def failing(prob, t_start=None, optimizer="sqp", **kw):
-        runs.append((prob.x0.tobytes(), prob.screen_m, optimizer))
+        runs.append((prob.x0.tobytes(), prob.screen_m, prob.clearance_pad, optimizer))
         raise InfeasiblePlanError("reach", 0.01, "the end effector ends 10 mm from it", report)
 
     monkeypatch.setattr(solve_module, "solve", failing)
@@ -357,7 +357,9 @@ def test_a_start_that_falls_back_to_the_straight_path_is_solved_once(model, case
     s = PAPER_SCENARIO.with_(case=case)
     straight = one_blas_thread(lambda: build_problem(model, s, start="straight").x0)()
     assert runs[0][0] == straight.tobytes()  # the case's start, or its fallback
-    assert len(runs) == 7  # that one, the wider screen, four perturbed draws, SciPy's SLSQP
+    # that one, the wider screen, the exact shapes' margin (from the case's start: these
+    # failures carry no iterate), four perturbed draws, SciPy's SLSQP
+    assert len(runs) == 8
 
 
 def test_no_plan_names_what_the_closest_start_breaks(model, monkeypatch):
@@ -388,9 +390,8 @@ def test_no_plan_names_what_the_closest_start_breaks(model, monkeypatch):
                 5.4,
                 "joint 7 off by 307 deg",
             )
-        elif (
-            k == 4
-        ):  # the second perturbed draw (after the other start, the wider screen, the first)
+        elif k == 6:  # the second perturbed draw (after C1's run, the wider screen, the two
+            # on the exact shapes' margin and the first draw)
             broken, v, what = ("reach",), 0.002, "the end effector ends 2.0 mm from the target"
         else:
             broken, v, what = ("reach", "final_velocity"), 0.02, "ends 20 mm off, too fast"
@@ -400,12 +401,15 @@ def test_no_plan_names_what_the_closest_start_breaks(model, monkeypatch):
     with pytest.raises(InfeasiblePlanError) as err:
         plan(model, PAPER_SCENARIO.with_(case="C2"))
     e = err.value
-    assert len(runs) == 8  # the case's start, C1's for the flyable path, wide, 4 draws, SciPy
+    # the case's start, C1's for the flyable path, wide, the exact shapes' margin from the
+    # closest iterate (the case's start's own, the closest so far) and from the case's start,
+    # 4 draws, SciPy
+    assert len(runs) == 10
     assert e.constraint == "reach" and e.broken == ("reach",) and e.violation == 0.002
     assert str(e).startswith("the end effector ends 2.0 mm from the target (starts tried: ")
     assert f"the closest plan is from {PERTURBED} (draw 2 of 4)" in str(e)
     assert "SciPy's SLSQP from the case's initial guess" in str(e)
-    np.testing.assert_array_equal(e.x, runs[4])
+    np.testing.assert_array_equal(e.x, runs[6])
     assert e.report.max_violation == 0.002
 
 
@@ -466,6 +470,7 @@ def test_an_infeasible_answer_says_which_starts_were_tried(model):
         InfeasiblePlanError,
         match="starts tried: the case's initial guess, the joint path of the flyable C1 plan, "
         "the case's initial guess with the clearance screened 10 cm wide, "
+        "the clearance kept on the exact shapes only, "
         r"the case's initial guess perturbed \(4 draws\), "
         "SciPy's SLSQP from the case's initial guess",
     ):

@@ -44,7 +44,7 @@ from numpy.typing import NDArray
 from threadpoolctl import ThreadpoolController
 
 from dmc.capture import ANG_RATE_TOL, AXIS_TOL_DEG
-from dmc.collision import Clearance, dense_least_clearance
+from dmc.collision import CHAIN_INFLATION, Clearance, dense_least_clearance
 from dmc.errors import CancelledError, InfeasiblePlanError
 from dmc.metrics import Metrics, plan_metrics
 from dmc.planner.problem import Evaluation, Problem
@@ -700,15 +700,17 @@ def plan(
     that path is the straight one, and is not solved twice), then, for a request on a grid
     other than the default's, by the same request's plan on the default grid refit onto its
     own (``DEFAULT_GRID``), then by the case's guess again with the clearance constrained
-    from the start over a wider screen (``WIDE``), then by the case's guess moved a little in
-    ``PERTURBED_STARTS`` fixed draws (``PERTURBED``), and last by SciPy's own SLSQP from the
-    case's guess (``LAST_TRY``: on C2's long runs the two optimizers part ways and each finds
-    plans the other misses). The error raised is that of the start whose last iterate came
-    closest to a plan (the fewest constraints broken, then the smallest violation: a run can
-    end far off, as one of C4's did with joint 7 307 deg past its limit where the others ended
-    2 cm from the grasp point), saying what else was tried. Requests refused before solving
-    (out of reach, inside the body, a case that cannot match the orientation) are refused at
-    once.
+    from the start over a wider screen (``WIDE``), then with the clearance kept on the exact
+    shapes only, from the closest iterate so far and from the case's guess (``TIGHT``: the
+    optimizer's sphere chains ask up to CHAIN_INFLATION more), then by the case's guess moved
+    a little in ``PERTURBED_STARTS`` fixed draws (``PERTURBED``), and last by SciPy's own
+    SLSQP from the case's guess (``LAST_TRY``: on C2's long runs the two optimizers part ways
+    and each finds plans the other misses). The error raised is that of the start whose last
+    iterate came closest to a plan (the fewest constraints broken, then the smallest
+    violation: a run can end far off, as one of C4's did with joint 7 307 deg past its limit
+    where the others ended 2 cm from the grasp point), saying what else was tried. Requests
+    refused before solving (out of reach, inside the body, a case that cannot match the
+    orientation) are refused at once.
     ``fallback=False`` (a live preview) solves once, from the warm start if there is one,
     with no second tries."""
     from dmc.planner.problem import build_problem
@@ -797,9 +799,15 @@ def plan(
         # (each: how a plan from it is noted, what the answer lists if it finds none (None:
         # not on its own), its start, screen and optimizer)
         n = PERTURBED_STARTS
-        attempts: list[tuple[str, str | None, NDArray, float, str]] = []
-        if scenario.avoid_collisions:  # else WIDE has nothing to screen
-            attempts.append((WIDE, WIDE, prob.x0, SCREEN_WIDE_M, "sqp"))
+        # (None as the start: the last iterate of the start that came closest so far)
+        attempts: list[tuple[str, str | None, NDArray | None, float, str, float | None]] = []
+        if scenario.avoid_collisions:  # else WIDE and TIGHT have nothing to change
+            attempts.append((WIDE, WIDE, prob.x0, SCREEN_WIDE_M, "sqp", None))
+            attempts += [
+                (f"{TIGHT}, from the closest plan so far", None, None, SCREEN_M, "sqp", TIGHT_PAD),
+                (f"{TIGHT}, from the case's initial guess", TIGHT, prob.x0, SCREEN_M, "sqp",
+                 TIGHT_PAD),
+            ]  # fmt: skip
         attempts += [
             (
                 f"{PERTURBED} (draw {k + 1} of {n})",
@@ -807,12 +815,23 @@ def plan(
                 prob.x0 + PERTURBATION * d,
                 SCREEN_M,
                 "sqp",
+                None,
             )
             for k, d in enumerate(draws)
         ]
-        attempts.append((LAST_TRY, LAST_TRY, prob.x0, SCREEN_M, "scipy-slsqp"))
-        for how, listed, x0, screen_m, optimizer in attempts:
-            again = build_problem(model, scenario, x0, reach_hint=prob.q_reach, screen_m=screen_m)
+        attempts.append((LAST_TRY, LAST_TRY, prob.x0, SCREEN_M, "scipy-slsqp", None))
+        for how, listed, x_given, screen_m, optimizer, pad in attempts:
+            x_from = x_given
+            if x_from is None:  # the closest iterate so far
+                x_from = min(failed, key=lambda f: _closeness(f[1]))[1].x
+            if x_from is None or len(x_from) != len(prob.x0):
+                continue  # no iterate to go on from
+            again = build_problem(
+                model, scenario, x_from, reach_hint=prob.q_reach, screen_m=screen_m
+            )
+            if pad is not None:
+                again.clearance_pad = pad
+                again.reset()
             try:
                 res = solve(again, t_start=t0, optimizer=optimizer, **kw)
             except InfeasiblePlanError as exc:
@@ -873,6 +892,20 @@ WIDE = f"the case's initial guess with the clearance screened {SCREEN_WIDE_M * 1
 #: finds none ends soon: the optimizer ends runs that stall after their restorations). The
 #: 49-row C2 sweep: 47 planned instead of 44, in 24 s instead of 36-38 s
 PERTURBED_STARTS = 4
+#: then the clearance kept on the exact shapes only: the optimizer's sphere chains stand out
+#: of the capsules they cover by up to CHAIN_INFLATION, so near the limit of what the
+#: geometry allows the spheres find no plan where the shapes have one; with the spheres'
+#: margin lowered by that (TIGHT_PAD instead of the problem's 1 mm), the dense check on the
+#: exact shapes decides, and adds margin where they come short (``_refine``). From the
+#: closest iterate so far, then from the case's start. Measured (the paper's grasp point
+#: moved to (1.8189, -1.7341, 1.6678) m, final velocity (6.9, 7.3, -1.2) mm/s, 6.5 cm
+#: clearance): C1 and C4 answered "no plan" after 14.5 and 22.8 s, every start ending 1.6-3.5
+#: mm short of the grasp point with link6 near the target; with 6.4 cm C1 plans, and its
+#: plan keeps 6.83 cm on the exact shapes. Now C1 plans in 3.4 s (from its closest iterate,
+#: 6.54 cm), C4 in 3.2 s (from its start, 6.72 cm), C3 in 1.2 s instead of 1.6 s (it had
+#: planned from a perturbed start); C2 still finds none (21.8 s).
+TIGHT = "the clearance kept on the exact shapes only"
+TIGHT_PAD = 1e-3 - CHAIN_INFLATION
 PERTURBATION = 0.05
 PERTURBED = "the case's initial guess perturbed"
 START_NAMES = {
