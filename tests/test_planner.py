@@ -390,8 +390,8 @@ def test_no_plan_names_what_the_closest_start_breaks(model, monkeypatch):
                 5.4,
                 "joint 7 off by 307 deg",
             )
-        elif k == 7:  # the second perturbed draw (after C1's two runs for the flyable path,
-            # the wider screen, the two on the exact shapes' margin and the first draw)
+        elif k == 6:  # the second perturbed draw (after C1's run, the wider screen, the two
+            # on the exact shapes' margin and the first draw)
             broken, v, what = ("reach",), 0.002, "the end effector ends 2.0 mm from the target"
         else:
             broken, v, what = ("reach", "final_velocity"), 0.02, "ends 20 mm off, too fast"
@@ -401,15 +401,15 @@ def test_no_plan_names_what_the_closest_start_breaks(model, monkeypatch):
     with pytest.raises(InfeasiblePlanError) as err:
         plan(model, PAPER_SCENARIO.with_(case="C2"))
     e = err.value
-    # the case's start, C1's two for the flyable path (its own start, then the exact shapes'
-    # margin from where it ended), wide, the exact shapes' margin from the closest iterate
-    # and from the case's start, 4 draws, SciPy
-    assert len(runs) == 11
+    # the case's start, C1's for the flyable path, wide, the exact shapes' margin from the
+    # closest iterate (the case's start's own, the closest so far) and from the case's start,
+    # 4 draws, SciPy
+    assert len(runs) == 10
     assert e.constraint == "reach" and e.broken == ("reach",) and e.violation == 0.002
     assert str(e).startswith("the end effector ends 2.0 mm from the target (starts tried: ")
     assert f"the closest plan is from {PERTURBED} (draw 2 of 4)" in str(e)
     assert "SciPy's SLSQP from the case's initial guess" in str(e)
-    np.testing.assert_array_equal(e.x, runs[7])
+    np.testing.assert_array_equal(e.x, runs[6])
     assert e.report.max_violation == 0.002
 
 

@@ -193,35 +193,21 @@ def initial_guess(prob: Problem, path: tuple[Array, Array] | None = None) -> Arr
 
 def flyable_path(prob: Problem) -> tuple[Array, Array] | None:
     """The joint path (q, dq) of the C1 plan of the same request, moving only the joints the
-    case moves (C3: its three pivots), or None if C1 finds none from its own start, nor from
-    where that run ended with the clearance kept on the exact shapes only (``TIGHT_PAD``: the
-    margin of plan's ``TIGHT`` start; near the limit of the clearance C1 plans only so, and
-    C4 found no plan without it, measured). C1 plans without integrating
+    case moves (C3: its three pivots), or None if C1 finds none. C1 plans without integrating
     anything, so this is a cheap, clear, smooth start for the wheel-rate cases: C4 and C3
     follow such a path exactly (C3's basic solution returns the pivots' rates of eq. (4)), C2
     as closely as the pseudoinverse lets it."""
     from dmc.planner.problem import build_problem
-    from dmc.planner.solve import TIGHT_PAD, solve
+    from dmc.planner.solve import solve
 
     s = prob.scenario
-    c1 = s.with_(case="C1")
     try:
-        sub = build_problem(prob.model, c1, frozen=_frozen(prob), reach_hint=prob.q_reach)
+        sub = build_problem(
+            prob.model, s.with_(case="C1"), frozen=_frozen(prob), reach_hint=prob.q_reach
+        )
         res = solve(sub)
-    except InfeasiblePlanError as exc:
-        if not s.avoid_collisions or exc.x is None:
-            return None
-        # from where it ended, with the clearance kept on the exact shapes only (as plan's
-        # TIGHT start does): near the limit of the clearance C1 plans only so
-        try:
-            again = build_problem(
-                prob.model, c1, exc.x, frozen=_frozen(prob), reach_hint=sub.q_reach
-            )
-            again.clearance_pad = TIGHT_PAD
-            again.reset()
-            res = solve(again)
-        except InfeasiblePlanError:
-            return None
+    except InfeasiblePlanError:
+        return None
     return res.trajectory.q_arm, res.trajectory.dq_arm
 
 
