@@ -358,8 +358,8 @@ def test_a_start_that_falls_back_to_the_straight_path_is_solved_once(model, case
     straight = one_blas_thread(lambda: build_problem(model, s, start="straight").x0)()
     assert runs[0][0] == straight.tobytes()  # the case's start, or its fallback
     # that one, the wider screen, the exact shapes' margin (from the case's start: these
-    # failures carry no iterate), four perturbed draws, SciPy's SLSQP
-    assert len(runs) == 8
+    # failures carry no iterate), four perturbed draws
+    assert len(runs) == 7
 
 
 def test_no_plan_names_what_the_closest_start_breaks(model, monkeypatch):
@@ -403,12 +403,12 @@ def test_no_plan_names_what_the_closest_start_breaks(model, monkeypatch):
     e = err.value
     # the case's start, C1's for the flyable path, wide, the exact shapes' margin from the
     # closest iterate (the case's start's own, the closest so far) and from the case's start,
-    # 4 draws, SciPy
-    assert len(runs) == 10
+    # 4 draws
+    assert len(runs) == 9
     assert e.constraint == "reach" and e.broken == ("reach",) and e.violation == 0.002
     assert str(e).startswith("the end effector ends 2.0 mm from the target (starts tried: ")
     assert f"the closest plan is from {PERTURBED} (draw 2 of 4)" in str(e)
-    assert "SciPy's SLSQP from the case's initial guess" in str(e)
+    assert "the case's initial guess perturbed (4 draws)" in str(e)
     np.testing.assert_array_equal(e.x, runs[6])
     assert e.report.max_violation == 0.002
 
@@ -471,32 +471,23 @@ def test_an_infeasible_answer_says_which_starts_were_tried(model):
         match="starts tried: the case's initial guess, the joint path of the flyable C1 plan, "
         "the case's initial guess with the clearance screened 10 cm wide, "
         "the clearance kept on the exact shapes only, "
-        r"the case's initial guess perturbed \(4 draws\), "
-        "SciPy's SLSQP from the case's initial guess",
+        r"the case's initial guess perturbed \(4 draws\); the closest plan is from",
     ):
         plan(model, s)
 
 
-def test_when_the_sqp_finds_no_plan_scipys_slsqp_is_tried_before_no_plan(model, monkeypatch):
-    """The last try before "no plan" is SciPy's own SLSQP (the two optimizers part ways on
-    C2's long runs and each finds plans the other misses). Here the SQP is replaced by one that
-    never moves: the plan comes from SciPy's SLSQP, passes every check, and says so."""
-    import importlib
+def test_scipys_slsqp_plans_through_solve(model):
+    """``solve(optimizer="scipy-slsqp")``: the same problem through SciPy's own SLSQP (no longer
+    one of ``plan``'s starts: see ``OPTIMIZERS``) plans the paper's C1, and its plan passes
+    every check; SciPy gives no Hessian to carry."""
+    from dmc.planner.solve import solve
 
-    from dmc.planner.sqp import SqpResult
-
-    solve_mod = importlib.import_module("dmc.planner.solve")
-
-    def stuck(fun, grad, eq, ineq, x0, bounds, maxiter, ftol, callback=None, **_):
-        return SqpResult(x0, fun(x0), maxiter, 1, 1, 9, "Iteration limit reached", False, None)
-
-    monkeypatch.setattr(solve_mod, "run_sqp", stuck)
     s = PAPER_SCENARIO.with_(case="C1")
-    res = plan(model, s)
-    assert solve_mod.LAST_TRY in res.report.message
+    res = solve(build_problem(model, s), optimizer="scipy-slsqp")
     assert res.metrics.final_position_error_m < 1e-3
     assert res.metrics.min_clearance_m >= s.clearance - 5e-4
-    assert res.hessian is None  # SciPy does not give its Hessian
+    assert res.metrics.max_base_attitude_deviation_rad < 1e-9
+    assert res.hessian is None
 
 
 def _pivot_reaches(m, s, piv):

@@ -703,9 +703,8 @@ def plan(
     from the start over a wider screen (``WIDE``), then with the clearance kept on the exact
     shapes only, from the closest iterate so far and from the case's guess (``TIGHT``: the
     optimizer's sphere chains ask up to CHAIN_INFLATION more), then by the case's guess moved
-    a little in ``PERTURBED_STARTS`` fixed draws (``PERTURBED``), and last by SciPy's own
-    SLSQP from the case's guess (``LAST_TRY``: on C2's long runs the two optimizers part ways
-    and each finds plans the other misses). The error raised is that of the start whose last
+    a little in ``PERTURBED_STARTS`` fixed draws (``PERTURBED``). The error raised is that of
+    the start whose last
     iterate came closest to a plan (the fewest constraints broken, then the smallest
     violation: a run can end far off, as one of C4's did with joint 7 307 deg past its limit
     where the others ended 2 cm from the grasp point), saying what else was tried. Requests
@@ -791,13 +790,14 @@ def plan(
         # - WIDE: the clearance constrained from the start wherever the start's motion comes
         #   within SCREEN_WIDE_M (a run that wanders into pairs it was not constraining goes
         #   far before the dense check adds them);
-        # - PERTURBED: the case's start moved a little, in PERTURBED_STARTS fixed draws;
-        # - LAST_TRY: the two optimizers part ways on C2's long runs, and each finds plans the
-        #   other misses (measured, 2026-12-16: of 7 grasp points near the paper's, 3 planned
-        #   by the SQP, 4 by SciPy's SLSQP, one of them only by it)
+        # - TIGHT: the clearance kept on the exact shapes only, from the closest iterate so
+        #   far and from the case's start;
+        # - PERTURBED: the case's start moved a little, in PERTURBED_STARTS fixed draws.
+        # (SciPy's SLSQP from the case's start came last until 2026-12-21: see OPTIMIZERS.)
         draws = np.random.default_rng(0).normal(size=(PERTURBED_STARTS, len(prob.x0)))
         # (each: how a plan from it is noted, what the answer lists if it finds none (None:
-        # not on its own), its start, screen and optimizer)
+        # not on its own), its start (None: the closest iterate so far), screen, optimizer and
+        # clearance margin (None: the problem's own))
         n = PERTURBED_STARTS
         # (None as the start: the last iterate of the start that came closest so far)
         attempts: list[tuple[str, str | None, NDArray | None, float, str, float | None]] = []
@@ -819,7 +819,6 @@ def plan(
             )
             for k, d in enumerate(draws)
         ]
-        attempts.append((LAST_TRY, LAST_TRY, prob.x0, SCREEN_M, "scipy-slsqp", None))
         for how, listed, x_given, screen_m, optimizer, pad in attempts:
             x_from = x_given
             if x_from is None:  # the closest iterate so far
@@ -871,10 +870,14 @@ def _noted(res: PlanResult, note: str) -> PlanResult:
     return res._replace(report=r._replace(message=f"{r.message.strip()}; {note}"))
 
 
+#: SciPy's SLSQP from the case's initial guess was the last try before "no plan" until
+#: 2026-12-21 (on 2026-12-16, of 7 grasp points near the paper's, it had planned 4, one of them
+#: only it). Measured since: it planned none of 276 requests (C1, C2 and C4 at each chaser's own
+#: grasp point and 23 within 2 cm, seed 11) nor of 120 random ones (the fuzz, seeds 5 and 6),
+#: while it took 92 s of the fuzz's 171 s: its NNLS runs over every row (a "no plan" for C4 on
+#: corner_mount, 57 s, spent 47 s in it). ``solve(optimizer="scipy-slsqp")`` still runs it.
 OPTIMIZERS = ("sqp", "scipy-slsqp")
-#: the last try before "no plan": SciPy's SLSQP from the case's initial guess
-LAST_TRY = "SciPy's SLSQP from the case's initial guess"
-#: [m] the try before LAST_TRY: the case's own start with every (sample, pair) constrained
+#: [m] the try after the other starts: the case's own start with every (sample, pair) constrained
 #: from the start where its motion comes within this beyond the clearance (SCREEN_M
 #: otherwise). Measured on C2 at 88 grasp points within 2 cm of the four chasers' own (two
 #: draws of 11 each): 6 "no plan" after every other start; 3 of them plan this way
@@ -882,12 +885,12 @@ LAST_TRY = "SciPy's SLSQP from the case's initial guess"
 #: with 15 cm
 SCREEN_WIDE_M = 0.10
 WIDE = f"the case's initial guess with the clearance screened {SCREEN_WIDE_M * 100:g} cm wide"
-#: before the last try, the case's initial guess moved by PERTURBATION times a normal draw
+#: last, the case's initial guess moved by PERTURBATION times a normal draw
 #: (scaled variables: the guess's own are ~0.03-1.4), for each of PERTURBED_STARTS fixed
 #: draws (numpy's default_rng(0)). C2's runs from nearby starts part ways. Measured with these
 #: four (bench_geometries.py --cases C2 --nearby 23 --seed 11: each chaser's own grasp point
 #: and 23 within 2 cm along each axis of it): 91 of 92 nearby planned instead of 89, 3 of them
-#: from a perturbed start (2 by draw 2, 1 by draw 1; LAST_TRY had planned one of them, and now
+#: from a perturbed start (2 by draw 2, 1 by draw 1; SciPy's SLSQP had planned one of them, and now
 #: plans none); the one "no plan" takes 17 s instead of 11 s (a run from such a start that
 #: finds none ends soon: the optimizer ends runs that stall after their restorations). The
 #: 49-row C2 sweep: 47 planned instead of 44, in 24 s instead of 36-38 s
