@@ -112,6 +112,13 @@ def orderings(
     return out
 
 
+def _start_to_target(results: dict[str, PlanResult]) -> float:
+    """[m] the straight-line distance from the end effector's start to the grasp point (the
+    same for every plan of one scenario)."""
+    ee = next(iter(results.values())).trajectory.ee_pos
+    return float(math.dist(ee[0], ee[-1]))
+
+
 def table2_html(
     results: dict[str, PlanResult],
     refused: dict[str, InfeasiblePlanError] | None = None,
@@ -146,8 +153,7 @@ def table2_html(
     if results:
         paths = [r.metrics.path_length_m for r in results.values()]
         spread = (max(paths) - min(paths)) / min(paths) * 100
-        ee = next(iter(results.values())).trajectory.ee_pos
-        straight = float(math.dist(ee[0], ee[-1]))
+        straight = _start_to_target(results)
         notes = (
             f"Path lengths of the cases differ by {spread:.2f} % (the straight-line distance "
             f"from the start to the target, {straight:.4f} m, is their lower bound). "
@@ -211,8 +217,7 @@ def differences_html(results: dict[str, PlanResult], scenario: Scenario, package
     items = []
     arm = "Our arm (docs/model.md)" if package else "This chaser's arm"
     if results:
-        ee = next(iter(results.values())).trajectory.ee_pos
-        straight = float(math.dist(ee[0], ee[-1]))
+        straight = _start_to_target(results)
         items.append(
             f"""<li><b>Geometry and t_f are ours.</b> The paper gives Table 1's masses and
 inertias but no link lengths, joint axes or mounting point, and no final time. {arm} starts

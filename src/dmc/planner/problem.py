@@ -87,6 +87,7 @@ ANG_SCALE = 100.0  # ω_h(t_f) = ω_t residual, [10 mrad/s], as the velocity's
 #: shortened the path by 3 mm in all)
 RATE_ROW_UNIT = 10.0
 JOINT_MARGIN = 1e-4  # [rad] planned angles keep this far inside the limits
+CLEARANCE_PAD = 1e-3  # [m] Problem.clearance_pad's start: added to the clearance at the samples
 #: torque and speed limits are planned at this fraction of their value, so that SLSQP's
 #: constraint tolerance (of the order of its ftol) cannot put a plan over the real limit
 INNER = 1.0 - 2e-4
@@ -175,7 +176,7 @@ class Problem:
     target_p: Array
     motion: TargetMotion
     active_items: Array = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
-    clearance_pad: float = 1e-3
+    clearance_pad: float = CLEARANCE_PAD
     frozen: tuple[int, ...] = ()
     limit_rows: Array | None = None
     eq_bias: Array | None = None

@@ -47,7 +47,7 @@ from dmc.capture import ANG_RATE_TOL, AXIS_TOL_DEG
 from dmc.collision import CHAIN_INFLATION, Clearance, dense_least_clearance
 from dmc.errors import CancelledError, InfeasiblePlanError
 from dmc.metrics import Metrics, plan_metrics
-from dmc.planner.problem import Evaluation, Problem
+from dmc.planner.problem import CLEARANCE_PAD, Evaluation, Problem
 from dmc.planner.scenario import Scenario
 from dmc.planner.screening import SCREEN_M, limit_thresholds, screen_items, screen_limits
 from dmc.planner.sqp import run_scipy_slsqp, run_sqp
@@ -704,12 +704,11 @@ def plan(
     shapes only, from the closest iterate so far and from the case's guess (``TIGHT``: the
     optimizer's sphere chains ask up to CHAIN_INFLATION more), then by the case's guess moved
     a little in ``PERTURBED_STARTS`` fixed draws (``PERTURBED``). The error raised is that of
-    the start whose last
-    iterate came closest to a plan (the fewest constraints broken, then the smallest
-    violation: a run can end far off, as one of C4's did with joint 7 307 deg past its limit
-    where the others ended 2 cm from the grasp point), saying what else was tried. Requests
-    refused before solving (out of reach, inside the body, a case that cannot match the
-    orientation) are refused at once.
+    the start whose last iterate came closest to a plan (the fewest constraints broken, then
+    the smallest violation: a run can end far off, as one of C4's did with joint 7 307 deg
+    past its limit where the others ended 2 cm from the grasp point), saying what else was
+    tried. Requests refused before solving (out of reach, inside the body, a case that cannot
+    match the orientation) are refused at once.
     ``fallback=False`` (a live preview) solves once, from the warm start if there is one,
     with no second tries."""
     from dmc.planner.problem import build_problem
@@ -799,7 +798,6 @@ def plan(
         # not on its own), its start (None: the closest iterate so far), screen, optimizer and
         # clearance margin (None: the problem's own))
         n = PERTURBED_STARTS
-        # (None as the start: the last iterate of the start that came closest so far)
         attempts: list[tuple[str, str | None, NDArray | None, float, str, float | None]] = []
         if scenario.avoid_collisions:  # else WIDE and TIGHT have nothing to change
             attempts.append((WIDE, WIDE, prob.x0, SCREEN_WIDE_M, "sqp", None))
@@ -885,6 +883,20 @@ OPTIMIZERS = ("sqp", "scipy-slsqp")
 #: with 15 cm
 SCREEN_WIDE_M = 0.10
 WIDE = f"the case's initial guess with the clearance screened {SCREEN_WIDE_M * 100:g} cm wide"
+#: then the clearance kept on the exact shapes only: the optimizer's sphere chains stand out
+#: of the capsules they cover by up to CHAIN_INFLATION, so near the limit of what the
+#: geometry allows the spheres find no plan where the shapes have one; with the spheres'
+#: margin lowered by that (TIGHT_PAD instead of CLEARANCE_PAD), the dense check on the
+#: exact shapes decides, and adds margin where they come short (``_refine``). From the
+#: closest iterate so far, then from the case's start. Measured (the paper's grasp point
+#: moved to (1.8189, -1.7341, 1.6678) m, final velocity (6.9, 7.3, -1.2) mm/s, 6.5 cm
+#: clearance): C1 and C4 answered "no plan" after 14.5 and 22.8 s, every start ending 1.6-3.5
+#: mm short of the grasp point with link6 near the target; with 6.4 cm C1 plans, and its
+#: plan keeps 6.83 cm on the exact shapes. Now C1 plans in 3.4 s (from its closest iterate,
+#: 6.54 cm), C4 in 3.2 s (from its start, 6.72 cm), C3 in 1.2 s instead of 1.6 s (it had
+#: planned from a perturbed start); C2 still finds none (9.9 s).
+TIGHT = "the clearance kept on the exact shapes only"
+TIGHT_PAD = CLEARANCE_PAD - CHAIN_INFLATION
 #: last, the case's initial guess moved by PERTURBATION times a normal draw
 #: (scaled variables: the guess's own are ~0.03-1.4), for each of PERTURBED_STARTS fixed
 #: draws (numpy's default_rng(0)). C2's runs from nearby starts part ways. Measured with these
@@ -895,20 +907,6 @@ WIDE = f"the case's initial guess with the clearance screened {SCREEN_WIDE_M * 1
 #: finds none ends soon: the optimizer ends runs that stall after their restorations). The
 #: 49-row C2 sweep: 47 planned instead of 44, in 24 s instead of 36-38 s
 PERTURBED_STARTS = 4
-#: then the clearance kept on the exact shapes only: the optimizer's sphere chains stand out
-#: of the capsules they cover by up to CHAIN_INFLATION, so near the limit of what the
-#: geometry allows the spheres find no plan where the shapes have one; with the spheres'
-#: margin lowered by that (TIGHT_PAD instead of the problem's 1 mm), the dense check on the
-#: exact shapes decides, and adds margin where they come short (``_refine``). From the
-#: closest iterate so far, then from the case's start. Measured (the paper's grasp point
-#: moved to (1.8189, -1.7341, 1.6678) m, final velocity (6.9, 7.3, -1.2) mm/s, 6.5 cm
-#: clearance): C1 and C4 answered "no plan" after 14.5 and 22.8 s, every start ending 1.6-3.5
-#: mm short of the grasp point with link6 near the target; with 6.4 cm C1 plans, and its
-#: plan keeps 6.83 cm on the exact shapes. Now C1 plans in 3.4 s (from its closest iterate,
-#: 6.54 cm), C4 in 3.2 s (from its start, 6.72 cm), C3 in 1.2 s instead of 1.6 s (it had
-#: planned from a perturbed start); C2 still finds none (21.8 s).
-TIGHT = "the clearance kept on the exact shapes only"
-TIGHT_PAD = 1e-3 - CHAIN_INFLATION
 PERTURBATION = 0.05
 PERTURBED = "the case's initial guess perturbed"
 START_NAMES = {
