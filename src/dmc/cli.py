@@ -223,6 +223,11 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _q0_arm(q0_deg: list[float]) -> tuple[float, ...]:
+    """--q0-deg [deg] -> the scenario's q0_arm [rad] (checked where the scenario is)."""
+    return tuple(math.radians(v) for v in q0_deg)
+
+
 def _check_vector(option: str, vals: list[float], key: str) -> None:
     """Refuse (naming the option) a vector option that is not finite or out of its range."""
     lo, hi = LIMITS[key]
@@ -259,7 +264,7 @@ def _scenario(a: argparse.Namespace):
         "match_orientation": a.match_orientation,
     }
     if a.q0_deg is not None:
-        kw["q0_arm"] = tuple(math.radians(v) for v in a.q0_deg)
+        kw["q0_arm"] = _q0_arm(a.q0_deg)
     return PAPER_SCENARIO.with_(**kw)
 
 
@@ -340,7 +345,7 @@ def _cmd_plan(a: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(a: argparse.Namespace) -> int:
-    from dmc.report import write_report
+    from dmc.report import N_PLANS, write_report
 
     model = _model(a.urdf)
     kw: dict = {}
@@ -348,15 +353,15 @@ def _cmd_reproduce(a: argparse.Namespace) -> int:
         _check_vector("--target", a.target, "target")
         kw["target"] = tuple(a.target)
     if a.q0_deg is not None:
-        kw["q0_arm"] = tuple(math.radians(v) for v in a.q0_deg)
+        kw["q0_arm"] = _q0_arm(a.q0_deg)
     scenario = PAPER_SCENARIO.with_(**kw)
     _writable("--out", Path(a.out))
     path, refused = write_report(a.out, model, scenario)
     for which, why in refused.items():
         print(f"dmc: no plan for {which}: {why}", file=sys.stderr)
-    found = 7 - len(refused)
+    found = N_PLANS - len(refused)
     print(
-        f"report: {path} ({found} of 7 plans; the others' rows say why)"
+        f"report: {path} ({found} of {N_PLANS} plans; the others' rows say why)"
         if refused
         else f"report: {path}"
     )

@@ -33,9 +33,15 @@ PAPER_TABLE2 = {
 }
 
 
+#: the cases the report plans blind to the shapes (the paper's) and flyable
+BLIND_CASES = ("C1", "C2", "C3")
+FLYABLE_CASES = ("C1", "C2", "C3", "C4")
+N_PLANS = len(BLIND_CASES) + len(FLYABLE_CASES)
+
+
 def run_cases(
     model: ChaserModel,
-    cases=("C1", "C2", "C3"),
+    cases=BLIND_CASES,
     avoid_collisions: bool = True,
     scenario: Scenario = PAPER_SCENARIO,
 ) -> tuple[dict[str, PlanResult], dict[str, InfeasiblePlanError]]:
@@ -286,8 +292,8 @@ def write_report(
     out = Path(out_dir)
     model = model or ChaserModel.from_urdf()
     s = scenario or PAPER_SCENARIO
-    blind, blind_refused = run_cases(model, avoid_collisions=False, scenario=s)
-    flyable, fly_refused = run_cases(model, ("C1", "C2", "C3", "C4"), scenario=s)
+    blind, blind_refused = run_cases(model, BLIND_CASES, avoid_collisions=False, scenario=s)
+    flyable, fly_refused = run_cases(model, FLYABLE_CASES, scenario=s)
     out.mkdir(parents=True, exist_ok=True)
     for c, r in flyable.items():
         save_plan(out / f"paper_{c}.csv", r, model)
@@ -342,7 +348,7 @@ def write_report(
     missing = ""
     if refusals:
         missing = (
-            f"<p><b>{len(refusals)} of 7 plans were not found</b> ({', '.join(refusals)}): "
+            f"<p><b>{len(refusals)} of {N_PLANS} plans were not found</b> ({', '.join(refusals)}): "
             "their rows below say why.</p>"
         )
     doc = f"""<!doctype html><html><head><meta charset="utf-8">
