@@ -11,6 +11,14 @@ import pytest
 from dmc import PAPER_SCENARIO, ChaserModel, plan
 
 
+def pytest_sessionstart(session) -> None:
+    """Compile the kernels (or load them from Numba's cache) before any test: the solver
+    processes the tests start then load them in a second instead of compiling them each."""
+    from dmc.warmup import warm_up
+
+    warm_up()
+
+
 @pytest.fixture(scope="session")
 def model() -> ChaserModel:
     return ChaserModel.from_urdf()

@@ -14,12 +14,15 @@ from app.worker import SolveWorker
 from conftest import Inbox
 from dmc import PAPER_SCENARIO
 
+#: a hang guard, not a speed target: the worker loads the compiled kernels before it is ready
+READY_S = 300
+
 
 @pytest.fixture(scope="module")
 def worker():
     inbox = Inbox()
     w = SolveWorker(inbox)
-    assert w.ready.wait(60)
+    assert w.ready.wait(READY_S)
     yield w, inbox
     w.close()
 

@@ -17,6 +17,7 @@ from dmc.errors import DmcError, InfeasiblePlanError, InputError
 from dmc.model import ChaserModel
 from dmc.planner.solve import plan
 from dmc.sweep.spec import SweepSpec
+from dmc.warmup import warm_up as compile_kernels
 
 #: metric columns of every row (NaN when there is no plan)
 METRICS = ("path_length_m", "Sm", "Sr", "max_abs_tau_Nm", "min_clearance_m")
@@ -44,12 +45,7 @@ def worker_model(urdf: str | None = None, name: str = "chaser.urdf") -> ChaserMo
 def warm_up(urdf: str | None = None, name: str = "chaser.urdf") -> float:
     """Load the model and the compiled kernels in this process; returns the seconds it took."""
     t0 = time.perf_counter()
-    from dmc.planner.scenario import PAPER_SCENARIO
-
-    try:
-        plan(worker_model(urdf, name), PAPER_SCENARIO.with_(case="C1"))
-    except DmcError:
-        pass
+    compile_kernels(worker_model(urdf, name), ("C1",))
     return time.perf_counter() - t0
 
 
