@@ -137,6 +137,11 @@ class Panels:
             self.status = gui.add_markdown("Starting the solver...")
             self.progress = gui.add_progress_bar(0.0, animated=True, visible=False)
             self.cancel_btn = gui.add_button("Cancel solve", color="red", disabled=True)
+            self.reach_btn = gui.add_button(
+                "Move the grasp point within reach",
+                visible=False,
+                hint="to the point the refusal names: near the closest one the arm gets to",
+            )
         with gui.add_folder("Playback"):
             self.playing = gui.add_checkbox("Playing", True)
             self.time = gui.add_slider("Time [s]", 0.0, scenario.t_f, 0.1, 0.0)

@@ -91,6 +91,8 @@ class Session:
         self.result: dict[str, Any] | None = None  # last good plan (worker's "done" message)
         self.traj: Trajectory | None = None
         self.stale_reason: str | None = None
+        #: the grasp point [m] the last "out of reach" refusal suggested (offered by a button)
+        self.suggested_target: tuple[float, ...] | None = None
         self.solving_id: int | None = None
         self._live_ids: set[int] = set()  # live re-plans (gizmo drag) whose plan may still show
         self._shown_id = 0  # request id of the plan on screen
@@ -152,6 +154,7 @@ class Session:
             h.on_update(lambda ev: self._on_input("spin"))
         ui.presets.on_click(lambda ev: self._on_preset(ev.target.value))
         ui.cancel_btn.on_click(lambda ev: self.cancel())
+        ui.reach_btn.on_click(lambda ev: self.move_within_reach())
         ui.time.on_update(self._on_scrub)
         ui.ghost.on_update(lambda ev: self.scene.set_ghost_visible(ui.ghost.value))
         ui.home.on_click(lambda ev: self._set_camera_default())
@@ -196,6 +199,18 @@ class Session:
             if _valid(target):
                 self.scene.set_target(np.array(list(target.values())))
         self._request_solve()
+
+    def move_within_reach(self) -> None:
+        """Move the grasp point to the one the last "out of reach" refusal suggested, and
+        solve there."""
+        target = self.suggested_target
+        if target is None:
+            return
+        s = self.scenario.with_(target=tuple(float(v) for v in target))
+        self.last_input_at = time.perf_counter()
+        self.write_inputs(s)
+        self._debounce.cancel()
+        self._submit(s)
 
     def _on_gizmo(self, event: Any) -> None:
         """Dragging the grasp point re-plans live: at most every LIVE_PERIOD_S a warm-started
@@ -341,6 +356,9 @@ class Session:
             self.ui.input_msg.content = f"**Not solved:** {exc}"
             return
         self.ui.input_msg.content = ""
+        if not live:
+            self.suggested_target = None
+            self.ui.reach_btn.visible = False
         warm = start if isinstance(start, dict) else None
         if (
             start is None
@@ -472,6 +490,9 @@ class Session:
                 "error": "Solver error",
             }[kind]
             self.ui.status.content = f"**{label}:** {reason}\n\n{self._kept_text()}"
+            if msg.get("suggested_target") is not None:
+                self.suggested_target = tuple(msg["suggested_target"])
+                self.ui.reach_btn.visible = True
             self._render_results()
             self._notify(label, reason, "red")
             with self.plan_ready:

@@ -146,6 +146,8 @@ def answer(msg: Message, send: Callable[[Message], None], wanted: Callable[[], b
                 "constraint": e.constraint,
                 "violation": e.violation,
                 "message": str(e),
+                # a grasp point out of reach: one within reach near it (the page offers it)
+                "suggested_target": e.suggested_target,
                 # a live preview's last iterate: the next preview starts from it
                 "x": e.x.tolist() if e.x is not None and msg.get("live") else None,
                 "hessian": (

@@ -646,3 +646,31 @@ def test_load_another_chaser_urdf(browser, dash, tmp_path):
     page.get_by_text("inertia is not positive definite").first.wait_for(timeout=20_000)
     assert session.model.urdf_sha256 == side["urdf_sha256"]  # the robot it had
     page.close()
+
+
+def test_a_chaser_that_does_not_reach_the_grasp_point_is_offered_one_it_reaches(
+    browser, dash, tmp_path
+):
+    """short_arm_tilted (a generated description) does not reach the paper's grasp point: the
+    refusal offers a button that moves the grasp point within its reach, and a plan lands
+    there; the button goes once a request is made."""
+    from dmc.chaser_variants import VARIANTS, write_variants
+
+    paths = dict(zip((v.name for v in VARIANTS), write_variants(tmp_path), strict=True))
+    page, session = _open(browser, dash)
+    page.get_by_text("Export").first.click()
+    page.locator('input[type="file"]').nth(1).set_input_files(str(paths["short_arm_tilted"]))
+    page.get_by_text("is out of reach").first.wait_for(timeout=60_000)
+    _wait(lambda: session.suggested_target is not None, what="the suggested grasp point")
+    target = session.suggested_target
+    assert session.ui.reach_btn.visible
+    count = session.plans_shown
+    page.get_by_role("button", name="Move the grasp point within reach").click()
+    assert session.wait_for_plan(count + 1, timeout=120)
+    assert session.result["scenario"]["target"] == list(target)
+    assert session.result["sidecar"]["urdf_name"] == "short_arm_tilted.urdf"
+    assert np.linalg.norm(session.traj.ee_pos[-1] - np.array(target)) < 1e-3
+    assert not session.ui.reach_btn.visible
+    time.sleep(2.0)  # software WebGL: let the browser draw it
+    _shot(page, "12_within_reach")
+    page.close()

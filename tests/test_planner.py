@@ -258,6 +258,28 @@ def test_unreachable_target(model):
     assert exc.value.violation > 3.0
 
 
+def test_a_grasp_point_out_of_reach_comes_with_one_within_reach(variant_models):
+    """short_arm_tilted does not reach the paper's grasp point: the refusal names the closest
+    point and a grasp point 0.1 m from it toward the end effector's start, where C1 plans
+    (checked on the plan's end effector, from its joint angles by forward kinematics)."""
+    from dmc.planner.guess import REACH_INSET_M
+
+    model = variant_models["short_arm_tilted"]
+    with pytest.raises(InfeasiblePlanError, match="out of reach") as exc:
+        plan(model, PAPER_SCENARIO.with_(case="C1"))
+    sug = exc.value.suggested_target
+    assert sug is not None and str(list(sug)) in str(exc.value)
+    closest = np.array(
+        [float(v) for v in str(exc.value).split(", at [")[1].split("]")[0].split(",")]
+    )  # as the message names it, to 1 mm
+    assert np.linalg.norm(np.array(sug) - closest) == pytest.approx(REACH_INSET_M, abs=2e-3)
+    res = plan(model, PAPER_SCENARIO.with_(case="C1", target=sug))
+    assert np.linalg.norm(end_effector_at_t_f(model, res.trajectory) - np.array(sug)) < 1e-3
+    with pytest.raises(InfeasiblePlanError) as inside:  # not a reach refusal: no suggestion
+        plan(variant_models["package"], PAPER_SCENARIO.with_(target=(0.3, -0.5, 0.9)))
+    assert inside.value.constraint == "collision" and inside.value.suggested_target is None
+
+
 def test_torque_limit_too_low(model):
     """A hundredth of the paper's torque limit: the closest plan found keeps near the limit
     and still ends far from the grasp point; the answer names the torque first, with its

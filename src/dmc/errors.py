@@ -56,6 +56,8 @@ class InfeasiblePlanError(PlanningError):
             next attempt at a nearby request (the dashboard's live re-planning uses it).
         hessian: the optimizer's packed Hessian factor at x (``dmc.planner.sqp``), or
             ``None``.
+        suggested_target: for ``"reach"``, a grasp point (3,) [m] the arm does reach, near
+            the closest point it gets to (``dmc.planner.guess.check_reachable``), or ``None``.
         broken: every constraint the best attempt breaks, in the order the planner checks
             them (torque, joint limits, singularity, joint and wheel speeds, collision, reach,
             final velocity, orientation); ``constraint`` and ``violation`` are the first's,
@@ -76,6 +78,7 @@ class InfeasiblePlanError(PlanningError):
         self.violation = float(violation)
         self.x = x
         self.hessian: Any = None
+        self.suggested_target: tuple[float, float, float] | None = None
         self.broken: tuple[str, ...] = broken or (constraint,)
 
 

@@ -153,12 +153,25 @@ def axis_error(model: ChaserModel, q_arm: NDArray, axis: NDArray) -> float:
     return angle_between(approach_axis(model, q_arm)[0], axis)
 
 
+#: [m] how far inside the closest point a refused grasp point's suggestion lies, toward the
+#: end effector's start: at the closest point itself the arm is stretched out (C2 found no plan
+#: there for short_arm_tilted; 5 and 10 cm inside, C1, C2 and C4 all planned)
+REACH_INSET_M = 0.10
+
+
 def check_reachable(
-    model: ChaserModel, q0_arm: NDArray, target: NDArray, joints=None, axis: NDArray | None = None
+    model: ChaserModel,
+    q0_arm: NDArray,
+    target: NDArray,
+    joints=None,
+    axis: NDArray | None = None,
+    suggest: bool = True,
 ) -> Reach:
     """:func:`reach_configuration`, raising :class:`InfeasiblePlanError` ("reach") if the target
     lies outside the workspace by more than 1 mm, or ("orientation") if the gripper cannot
-    point along ``axis`` there."""
+    point along ``axis`` there. A "reach" refusal names the closest point the end effector gets
+    to and, when ``suggest``, a grasp point within reach (``suggested_target``): REACH_INSET_M
+    from the closest point toward the end effector's start, if the same joints reach it."""
     joints = tuple(range(7)) if joints is None else tuple(joints)
     r = reach_configuration(model, q0_arm, target, joints, axis)
     if axis is not None and r.residual <= 1e-3:
@@ -173,14 +186,42 @@ def check_reachable(
             )
     if r.residual > 1e-3:
         which = "" if len(joints) == 7 else f" with only joints {[j + 1 for j in joints]} moving"
-        raise InfeasiblePlanError(
+        inside = _inside_reach(model, q0_arm, r.closest, joints, axis) if suggest else None
+        hint = (
+            ""
+            if inside is None
+            else f"; within reach {REACH_INSET_M:g} m from there toward the end effector's "
+            f"start: {list(inside)} m"
+        )
+        exc = InfeasiblePlanError(
             "reach",
             r.residual,
             f"target {np.round(target, 4).tolist()} m is out of reach{which}: the closest the end "
             f"effector gets within the joint limits is {r.residual:.3f} m away, at "
-            f"{np.round(r.closest, 3).tolist()} m",
+            f"{np.round(r.closest, 3).tolist()} m{hint}",
         )
+        exc.suggested_target = inside
+        raise exc
     return r
+
+
+def _inside_reach(
+    model: ChaserModel, q0_arm: NDArray, closest: NDArray, joints: tuple[int, ...], axis
+) -> tuple[float, float, float] | None:
+    """The point REACH_INSET_M (at most half the way) from ``closest`` toward the end
+    effector's start, rounded to 0.1 mm, if ``joints`` reach it (with ``axis``); else None."""
+    q0 = np.asarray(q0_arm, dtype=float)
+    d = dmc_position(model, q0, q0) - closest
+    n = float(np.linalg.norm(d))
+    if n == 0.0:
+        return None
+    p = np.round(closest + min(REACH_INSET_M, n / 2) * d / n, 4)
+    try:
+        check_reachable(model, q0, p, joints, axis, suggest=False)
+    except InfeasiblePlanError:
+        return None
+    x, y, z = (float(v) for v in p)
+    return x, y, z
 
 
 def smooth_step(tau: NDArray) -> tuple[NDArray, NDArray]:
