@@ -28,6 +28,15 @@ def number_box(page: Any, label: str) -> Any:
     return page.locator(f'[id="{uid}"]').locator("xpath=..").locator("input").last
 
 
+def set_text(page: Any, label: str, text: str) -> None:
+    """Type ``text`` into the viser text input labelled ``label`` and press Enter."""
+    # the label's row holds the input (its id is not the label's "for", unlike a slider's)
+    box = page.locator("label", has_text=label).first.locator("xpath=../../..").locator("input")
+    box.click()
+    box.fill(text)
+    box.press("Enter")
+
+
 def set_number(page: Any, label: str, value: float | str) -> None:
     """Type a value into a slider's number box and press Enter."""
     box = number_box(page, label)

@@ -72,6 +72,28 @@ def spin_from_inputs(rate_deg_s: float, axis: tuple[float, ...]) -> tuple[float,
     return (x, y, z)
 
 
+def start_angles_text(s: Scenario) -> str:
+    """The start angles input's text: φ_m(t_0) of scenario ``s`` in degrees, as ``dmc plan
+    --q0-deg`` takes them."""
+    return ", ".join(f"{math.degrees(a):.6g}" for a in s.q0_arm)
+
+
+def start_angles_from_text(text: str) -> tuple[float, ...]:
+    """φ_m(t_0) (7,) [rad] from the start angles input (7 numbers in degrees, separated by
+    commas or spaces); refuses, naming the input, anything else. The joint limits are the
+    chaser's, checked with the scenario."""
+    parts = [p for p in text.replace(",", " ").split() if p]
+    try:
+        deg = [float(p) for p in parts]
+    except ValueError:
+        raise InputError("start angles", f"{text!r} is not 7 numbers [deg]") from None
+    if len(deg) != 7 or not all(math.isfinite(v) for v in deg):
+        raise InputError(
+            "start angles", f"{text!r} is not 7 finite numbers [deg] (one per arm joint)"
+        )
+    return tuple(math.radians(v) for v in deg)
+
+
 def check_inputs(values: dict[str, float]) -> None:
     """Raise :class:`InputError` naming the first input outside its range (or not finite)."""
     for key, v in values.items():
@@ -130,6 +152,12 @@ class Panels:
                 scenario.match_orientation,
                 hint="gripper axis along the handle's approach axis at t_f, turning with the "
                 "target (C1, C4)",
+            )
+            self.q0 = gui.add_text(
+                "start angles [deg]",
+                start_angles_text(scenario),
+                hint="the arm's joint angles at t_0, arm_joint1 ... arm_joint7 (the chaser "
+                "starts at rest)",
             )
             self.input_msg = gui.add_markdown("")
             self.presets = gui.add_button_group("Presets", ("Paper scenario", "Reset to last plan"))

@@ -29,6 +29,8 @@ from app.panels import (
     results_markdown,
     spin_from_inputs,
     spin_rate_and_axis,
+    start_angles_from_text,
+    start_angles_text,
 )
 from app.presentation import STYLE, Presentation
 from app.scene import ChaserScene
@@ -152,6 +154,7 @@ class Session:
         ui.case.on_update(lambda ev: self._on_input("case"))
         for h in (ui.spin_rate, ui.spin_axis, ui.match):
             h.on_update(lambda ev: self._on_input("spin"))
+        ui.q0.on_update(lambda ev: self._on_input("q0"))
         ui.presets.on_click(lambda ev: self._on_preset(ev.target.value))
         ui.cancel_btn.on_click(lambda ev: self.cancel())
         ui.reach_btn.on_click(lambda ev: self.move_within_reach())
@@ -185,7 +188,16 @@ class Session:
                 float(self.ui.spin_rate.value), tuple(self.ui.spin_axis.value)
             ),
             match_orientation=bool(self.ui.match.value),
+            q0_arm=self._start_angles(),
         )
+
+    def _start_angles(self) -> tuple[float, ...]:
+        """φ_m(t_0) [rad] from the start angles input: the scenario's own while its text is
+        unchanged (the text rounds them to 6 digits)."""
+        text = str(self.ui.q0.value)
+        if text == start_angles_text(self.scenario):
+            return tuple(self.scenario.q0_arm)
+        return start_angles_from_text(text)
 
     def _on_input(self, key: str) -> None:
         if self._quiet:
@@ -261,6 +273,7 @@ class Session:
                 self.ui.spin_rate.value = rate
                 self.ui.spin_axis.value = axis
                 self.ui.match.value = s.match_orientation
+                self.ui.q0.value = start_angles_text(s)
                 self.ui.case_help.content = f"<small>{CASE_DESCRIPTIONS[s.case]}</small>"
         self.scene.set_target(np.array(s.target), move_gizmo=move_gizmo)
 
@@ -367,6 +380,7 @@ class Session:
             and self.result["scenario"]["n_knots"] == s.n_knots
             and self.result["scenario"]["target_spin"] == list(s.target_spin)
             and self.result["scenario"]["match_orientation"] == s.match_orientation
+            and self.result["scenario"]["q0_arm"] == list(s.q0_arm)
         ):  # a warm start is for a small change: not for another tumble or capture rule
             warm = _warm_message(self.result["x"], self.result.get("hessian"))
             if live and self._live_start is not None:

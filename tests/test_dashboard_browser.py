@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from app.browser import CHROMIUM as CHROMIUM_PATH
-from app.browser import CHROMIUM_ARGS, set_number
+from app.browser import CHROMIUM_ARGS, set_number, set_text
 
 from conftest import wait_until
 from dmc import PAPER_SCENARIO
@@ -673,4 +673,25 @@ def test_a_chaser_that_does_not_reach_the_grasp_point_is_offered_one_it_reaches(
     assert not session.ui.reach_btn.visible
     time.sleep(2.0)  # software WebGL: let the browser draw it
     _shot(page, "12_within_reach")
+    page.close()
+
+
+def test_the_start_angles_are_an_input(browser, dash):
+    """The arm's angles at t_0 (any chaser's start) are typed in degrees: the plan starts
+    there; angles outside a joint's limits, or not 7 numbers, are refused by name."""
+    page, session = _open(browser, dash)
+    q0 = [-10, 20, 25, -35, -160, 30, 40]  # the paper's, arm_joint7 turned by 20 deg
+    count = session.plans_shown
+    set_text(page, "start angles", ", ".join(map(str, q0)))
+    assert session.wait_for_plan(count + 1, timeout=120)
+    assert session.result["scenario"]["q0_arm"] == pytest.approx(np.radians(q0), abs=1e-12)
+    np.testing.assert_allclose(session.traj.q_arm[0], np.radians(q0), atol=1e-9)
+    _shot(page, "13_start_angles")
+    set_text(page, "start angles", "-10, 20, 25, -35, -190, 30, 40")
+    page.get_by_text("arm_joint5 = -190.00 deg is outside its limits").first.wait_for(
+        timeout=60_000
+    )
+    set_text(page, "start angles", "-10, 20, twenty-five")
+    page.get_by_text("is not 7 numbers [deg]").first.wait_for(timeout=20_000)
+    assert session.result["scenario"]["q0_arm"] == pytest.approx(np.radians(q0), abs=1e-12)
     page.close()
