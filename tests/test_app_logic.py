@@ -81,7 +81,7 @@ def test_dead_worker_is_replaced_and_owner_told(worker):
     w.crash_for_test()
     msg = inbox.wait({"restarted"})
     assert "exited" in msg["reason"]
-    assert w.pid != pid and w.ready.wait(60)
+    assert w.pid != pid and w.ready.wait(READY_S)
     rid = w.submit("solve", PAPER_SCENARIO.with_(case="C3").to_dict())
     assert inbox.wait({"done"})["id"] == rid
 
@@ -247,3 +247,24 @@ def test_the_sessions_own_writes_are_quiet_only_in_the_thread_that_makes_them():
     release.set()
     t.join(5)
     assert seen_elsewhere == [False] and not quiet
+
+
+def test_start_angles_text_reads_back_and_refuses_by_name():
+    """The start angles input: the scenario's angles as text in degrees, read back to within
+    the text's 6 digits; commas or spaces separate them; anything but 7 finite numbers is
+    refused naming the input."""
+    import math
+
+    from app.panels import start_angles_from_text, start_angles_text
+
+    from dmc import InputError
+
+    s = PAPER_SCENARIO.with_(q0_arm=(0.1, -0.2, 0.3, -1.0, 2.5, 0.0, 1e-3))
+    text = start_angles_text(s)
+    back = start_angles_from_text(text)
+    for a, b in zip(back, s.q0_arm, strict=True):  # 6 significant digits of the degrees
+        assert abs(a - b) <= 5e-6 * abs(b) + 1e-15
+    assert start_angles_from_text("1 2 3 4 5 6 7") == tuple(math.radians(v) for v in range(1, 8))
+    for bad in ("1, 2, 3", "1, 2, 3, 4, 5, 6, x", "1 2 3 4 5 6 nan", ""):
+        with pytest.raises(InputError, match="start angles"):
+            start_angles_from_text(bad)
