@@ -82,6 +82,8 @@ class Dashboard:
             self.pool = SolverPool(workers or os.cpu_count() or 1)
         self.sessions: dict[int, Session] = {}
         self._default: dict[str, Any] | None = None
+        #: why the paper scenario has no plan for this chaser (its start-up solve's answer)
+        self.default_refusal: str | None = None
         self._pending_default: dict[str, Any] = {}
         self._default_ready = threading.Event()
         self._prewarm = self.pool.channel(self._on_prewarm)
@@ -108,12 +110,20 @@ class Dashboard:
         return f"http://{host}:{self.server.get_port()}"
 
     def _on_prewarm(self, msg: dict[str, Any]) -> None:
-        if msg["type"] == "done":
+        kind = msg["type"]
+        if kind == "done":
             self._pending_default = msg
-        elif msg["type"] == "figures":
+            return
+        if kind == "figures":
             self._default = dict(self._pending_default, figures=msg["figures"])
-            self._default_ready.set()
-            threading.Thread(target=self._prewarm.close, daemon=True).start()
+        elif kind in ("infeasible", "invalid", "error", "restarted"):
+            # a chaser that does not plan the paper's scenario (out of its reach, say): the
+            # tabs solve it themselves and show why, rather than wait for a plan
+            self.default_refusal = str(msg.get("message") or msg.get("reason"))
+        else:
+            return  # progress
+        self._default_ready.set()
+        threading.Thread(target=self._prewarm.close, daemon=True).start()
 
     def default_plan(self, timeout: float = 0.0) -> dict[str, Any] | None:
         """The paper scenario's plan (solved at start-up), if ready within ``timeout`` [s]."""
@@ -177,11 +187,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"dmc-dashboard: error: {text}", file=sys.stderr)
         return 2
     ready = dash.default_plan(timeout=30.0) is not None
-    print(
-        f"dmc dashboard: {dash.url}  (paper scenario {'solved' if ready else 'solving'}; "
-        "Ctrl-C stops)",
-        flush=True,
-    )
+    state = "solved" if ready else "solving"
+    if dash.default_refusal is not None:
+        state = f"no plan for this chaser: {dash.default_refusal}"
+    print(f"dmc dashboard: {dash.url}  (paper scenario {state}; Ctrl-C stops)", flush=True)
     try:
         while True:
             time.sleep(3600)

@@ -298,6 +298,18 @@ class ChaserScene:
     _t = 0.0
     _ghost_miss = 0.0
 
+    def show_start(self, q_arm, q_rw=(0.0, 0.0, 0.0)) -> None:
+        """Put the chaser at rest in a start configuration, arm angles q_arm (7,) and wheel
+        angles q_rw (3,) [rad], its base at the inertial frame's origin (the frame is the
+        base's at t_0): what the scene shows before any plan."""
+        with self._frame_lock:
+            poses = link_poses(self.model, np.concatenate([q_arm, q_rw]))
+            wxyz = wxyz_from_matrix(poses.R)
+            with self.client.atomic():
+                for b, h in self._nodes.items():
+                    h.position = tuple(poses.p[b])
+                    h.wxyz = tuple(wxyz[b])
+
     def show_frame(self, t: float) -> None:
         """Move every body to its planned pose at time t [s] (and the ghost if shown)."""
         with self._frame_lock:

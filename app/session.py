@@ -130,6 +130,7 @@ class Session:
             "/lights/sun", intensity=2.2, wxyz=(0.88, 0.28, -0.36, 0.12)
         )
         self.scene = ChaserScene(client, self.model)
+        self.scene.show_start(self.scenario.q0_arm, self.scenario.q0_rw)
         self.ui = Panels(client.gui, self.scenario)
         self.ui.chaser_md.content = _chaser_text(self.model)
         self.sweep = SweepPanel(client.gui, self)
@@ -338,6 +339,7 @@ class Session:
             self.result, self.traj = None, None
         self.scene.remove()  # (its nodes go first: the new ones take the same names)
         scene = ChaserScene(self.client, model)
+        scene.show_start(self.scenario.q0_arm, self.scenario.q0_rw)
         scene.set_target(np.array(self.scenario.target))
         scene.gizmo.on_update(self._on_gizmo)
         scene.set_clean(self.presentation is not None)

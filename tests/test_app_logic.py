@@ -268,3 +268,20 @@ def test_start_angles_text_reads_back_and_refuses_by_name():
     for bad in ("1, 2, 3", "1, 2, 3, 4, 5, 6, x", "1 2 3 4 5 6 nan", ""):
         with pytest.raises(InputError, match="start angles"):
             start_angles_from_text(bad)
+
+
+def test_a_chaser_with_no_plan_for_the_paper_scenario_starts_at_once(tmp_path):
+    """dmc-dashboard --urdf with a chaser that does not reach the paper's grasp point: the
+    start-up solve's refusal ends the wait for a default plan (tabs were blank for 20 s,
+    waiting for a plan that could not come) and says why."""
+    from app.main import Dashboard
+
+    from dmc.chaser_variants import VARIANTS, write_variants
+
+    paths = dict(zip((v.name for v in VARIANTS), write_variants(tmp_path), strict=True))
+    d = Dashboard(port=0, workers=1, urdf=str(paths["short_arm_tilted"]))
+    try:
+        assert d.default_plan(timeout=READY_S) is None
+        assert d.default_refusal is not None and "out of reach" in d.default_refusal
+    finally:
+        d.stop()

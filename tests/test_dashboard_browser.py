@@ -655,6 +655,7 @@ def test_a_chaser_that_does_not_reach_the_grasp_point_is_offered_one_it_reaches(
     refusal offers a button that moves the grasp point within its reach, and a plan lands
     there; the button goes once a request is made."""
     from dmc.chaser_variants import VARIANTS, write_variants
+    from dmc.planner.guess import dmc_position
 
     paths = dict(zip((v.name for v in VARIANTS), write_variants(tmp_path), strict=True))
     page, session = _open(browser, dash)
@@ -663,6 +664,13 @@ def test_a_chaser_that_does_not_reach_the_grasp_point_is_offered_one_it_reaches(
     page.get_by_text("is out of reach").first.wait_for(timeout=60_000)
     _wait(lambda: session.suggested_target is not None, what="the suggested grasp point")
     target = session.suggested_target
+    # with no plan yet the scene shows the new chaser at rest in its start configuration
+    q0 = np.asarray(session.scenario.q0_arm)
+    np.testing.assert_allclose(
+        session.scene.body_position("end_effector"),
+        dmc_position(session.model, q0, q0),
+        atol=1e-9,
+    )
     assert session.ui.reach_btn.visible
     count = session.plans_shown
     page.get_by_role("button", name="Move the grasp point within reach").click()
