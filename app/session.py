@@ -219,11 +219,7 @@ class Session:
         target = self.suggested_target
         if target is None:
             return
-        s = self.scenario.with_(target=tuple(float(v) for v in target))
-        self.last_input_at = time.perf_counter()
-        self.write_inputs(s)
-        self._debounce.cancel()
-        self._submit(s)
+        self._solve_now(self.scenario.with_(target=tuple(float(v) for v in target)))
 
     def _on_gizmo(self, event: Any) -> None:
         """Dragging the grasp point re-plans live: at most every LIVE_PERIOD_S a warm-started
@@ -251,10 +247,15 @@ class Session:
                 self.last_input_at = now
                 self._submit(s, live=True)
             return
+        self._solve_now(s)
+
+    def _solve_now(self, s: Scenario, start: dict | str | None = None) -> None:
+        """Show scenario ``s`` in the inputs and solve it at once (no debounce); ``start`` as
+        in :meth:`_submit`."""
         self.write_inputs(s)
-        self.last_input_at = now
+        self.last_input_at = time.perf_counter()
         self._debounce.cancel()
-        self._submit(s)
+        self._submit(s, start)
 
     def write_inputs(
         self, s: Scenario, move_gizmo: bool = True, keys: tuple[str, ...] | None = None
@@ -282,10 +283,7 @@ class Session:
         """Load a whole scenario (preset, upload, tour) and solve it; an uploaded file's
         recorded solver start ({"x", "hessian"}), if any, reproduces its plan exactly."""
         self.scenario = s
-        self.write_inputs(s)
-        self.last_input_at = time.perf_counter()
-        self._debounce.cancel()
-        self._submit(s, initial_guess if initial_guess is not None else "default")
+        self._solve_now(s, initial_guess if initial_guess is not None else "default")
 
     def _on_preset(self, which: str) -> None:
         if which == "Paper scenario":
