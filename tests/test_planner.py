@@ -179,6 +179,29 @@ def test_problem_is_inspectable_and_gradients_exact(model, case):
         )
 
 
+@pytest.mark.parametrize("case", ("C1", "C4"))
+def test_capture_rows_gradients_are_exact(model, case):
+    """With a spinning target and the orientation matched, the rows of the gripper's axis and
+    rate at t_f join eq. (5), (6): their derivatives (for C4 through the rollout's
+    sensitivities and the arm rates' chain rule at t_f) against central differences."""
+    s = PAPER_SCENARIO.with_(
+        case=case, n_knots=5, target_spin=(0.0, 0.01, 0.03), match_orientation=True
+    )
+    prob = build_problem(model, s)
+    x = prob.x0 + 0.01 * np.random.default_rng(3).normal(size=prob.nx)
+    ev = prob.evaluate(x, jacobian=True)
+    assert len(ev.eq) > 6
+    h = 1e-6
+    for k in range(0, prob.nx, max(1, prob.nx // 7)):
+        e = np.zeros(prob.nx)
+        e[k] = h
+        hi, lo = prob.evaluate(x + e), prob.evaluate(x - e)
+        assert ev.d_objective[k] == pytest.approx(
+            (hi.objective - lo.objective) / (2 * h), rel=1e-5, abs=1e-9
+        )
+        np.testing.assert_allclose(ev.d_eq[:, k], (hi.eq - lo.eq) / (2 * h), rtol=1e-5, atol=1e-7)
+
+
 @pytest.mark.parametrize("case", ("C2", "C3", "C4"))
 def test_rollout_sensitivities_match_finite_differences(model, case):
     """The RK4 sensitivities dφ_m/dx that the wheel cases' gradients are built from, against

@@ -490,3 +490,74 @@ def sample_chain_rule(G, dqdx, samples):
             for k in range(nx):
                 out[i, k] += g * dqdx[s, j, k]
     return out
+
+
+@njit(cache=True, nogil=True)
+def wheel_chain_rule(Js, dJs, dq, Fq, Au, Nz, B1, S, wts, eps, scale_w, scale_z, has_z):
+    """The chain rule of C2-C4's outputs at the N nodes of the optimizer's grid, in one pass
+    (no (N, 3, nx) temporaries): with the angles' sensitivities S = dφ_m/dx (N, 7, nx), the
+    arm rates φ̇_m (N, 7) and their derivatives Fq = ∂φ̇_m/∂φ_m (N, 7, 7), Au = ∂φ̇_m/∂φ̇_r
+    (N, 7, 3), Nz = ∂φ̇_m/∂ζ̇ (N, 7, 7) (C4, ``has_z``), the spline basis B1 (N, M1) of the
+    control points in x (x: the wheel rates' M1 x 3, knot by knot, times ``scale_w``, then
+    C4's ζ̇ M1 x 7 times ``scale_z``), J* (N, 3, 7) and ∂J*/∂φ_m dJs (N, 3, 7, 7):
+    Ddq = dφ̇_m/dx (N, 7, nx), the end-effector velocity v = J* φ̇_m (N, 3), the path length
+    Σ wts |v|_ε (|v|_ε = sqrt(|v|² + eps²)) and its gradient (nx,), and dv/dx at the last node
+    (3, nx)."""
+    N, M1 = B1.shape
+    nx = S.shape[2]
+    Ddq = np.zeros((N, 7, nx))
+    v = np.zeros((N, 3))
+    d_obj = np.zeros(nx)
+    Dv_last = np.zeros((3, nx))
+    obj = 0.0
+    Dvq = np.zeros((3, 7))  # ∂v/∂φ_m at fixed rates: (∂J*/∂φ_m) φ̇_m
+    gv = np.zeros(7)  # the path length's weight times vᵀ J*, on Ddq
+    hv = np.zeros(7)  # ... times vᵀ ∂v/∂φ_m, on S
+    for n in range(N):
+        for i in range(7):  # Ddq = Fq S + (the direct dependence on x at fixed angles)
+            for k in range(nx):
+                acc = 0.0
+                for j in range(7):
+                    acc += Fq[n, i, j] * S[n, j, k]
+                Ddq[n, i, k] = acc
+            for m in range(M1):
+                b = B1[n, m]
+                for j in range(3):
+                    Ddq[n, i, 3 * m + j] += Au[n, i, j] * b * scale_w
+                if has_z:
+                    for j in range(7):
+                        Ddq[n, i, 3 * M1 + 7 * m + j] += Nz[n, i, j] * b * scale_z
+        sq = 0.0
+        for i in range(3):
+            acc = 0.0
+            for j in range(7):
+                acc += Js[n, i, j] * dq[n, j]
+            v[n, i] = acc
+            sq += acc * acc
+            for l in range(7):
+                acc = 0.0
+                for j in range(7):
+                    acc += dJs[n, i, j, l] * dq[n, j]
+                Dvq[i, l] = acc
+        speed = np.sqrt(sq + eps * eps)
+        obj += wts[n] * speed
+        w = wts[n] / speed
+        for j in range(7):
+            g = 0.0
+            h = 0.0
+            for i in range(3):
+                g += v[n, i] * Js[n, i, j]
+                h += v[n, i] * Dvq[i, j]
+            gv[j] = w * g
+            hv[j] = w * h
+        for j in range(7):
+            for k in range(nx):
+                d_obj[k] += gv[j] * Ddq[n, j, k] + hv[j] * S[n, j, k]
+    n = N - 1
+    for i in range(3):
+        for k in range(nx):
+            acc = 0.0
+            for j in range(7):
+                acc += Js[n, i, j] * Ddq[n, j, k] + Dvq[i, j] * S[n, j, k]
+            Dv_last[i, k] = acc
+    return Ddq, v, obj, d_obj, Dv_last

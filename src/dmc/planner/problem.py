@@ -669,23 +669,14 @@ class Problem:
             mode,
             piv,
         )
-        v = np.einsum("nij,nj->ni", J_star, dq)
-        Dv_q = np.einsum("nijl,nj->nil", dJs, dq) + np.einsum("nij,njl->nil", J_star, Ddq_q)
-        n, M1 = len(t), self.basis.n_knots - 1
-        B1 = B_t[:, 1:]
-        direct = [np.einsum("nij,nm->nimj", A, B1).reshape(n, 7, -1) * SCALE["wheel"]]
-        if self.case == "C4":
-            direct.append(np.einsum("nik,nm->nimk", Pn, B1).reshape(n, 7, -1) * SCALE["zeta"])
-        Ddq_x = np.concatenate(direct, axis=-1)  # (N, 7, nx) at fixed angles
-        Ddq = np.einsum("nij,njx->nix", Ddq_q, S) + Ddq_x
-        Dv = np.einsum("nij,njx->nix", Dv_q, S) + np.einsum("nij,njx->nix", J_star, Ddq_x)
-        speed = np.sqrt(np.sum(v * v, axis=-1) + EPS_SPEED**2)
         wts = np.concatenate([[0.0], np.diff(t)]) / 2 + np.concatenate([np.diff(t), [0.0]]) / 2
-        obj = float(np.sum(wts * speed))
-        d_obj = np.einsum("n,ni,nix->x", wts / speed, v, Dv)
+        Ddq, v, obj, d_obj, Dv_last = _derivative_kernels.wheel_chain_rule(
+            J_star, dJs, dq, Ddq_q, A, Pn, np.ascontiguousarray(B_t[:, 1:]), S, wts, EPS_SPEED,
+            SCALE["wheel"], SCALE["zeta"], self.case == "C4",
+        )  # fmt: skip
         p_f = rel[-1] + self.r_g0  # eq. (5): the centre of mass stays at r_g0
         eq = np.concatenate([p_f - np.asarray(s.target), (v[-1] - self.v_capture) * VEL_SCALE])
-        d_eq = np.vstack([drel[-1] @ S[-1], Dv[-1] * VEL_SCALE])
+        d_eq = np.vstack([drel[-1] @ S[-1], Dv_last * VEL_SCALE])
         if s.match_orientation:
             rows, jac = self.capture_rows(q[-1], dq[-1], S[-1], Ddq[-1])
             assert jac is not None
@@ -696,12 +687,7 @@ class Problem:
         Isp = model.wheel_spin_inertia
         u_out = B_out @ blocks[0][1:]
         tau = (Isp * np.diff(u_out, axis=0) / s.dt / tau_lim).ravel()
-        dB = np.diff(B_out, axis=0) / s.dt / tau_lim * SCALE["wheel"]  # (N_out - 1, M1)
-        Jtau3 = np.zeros((len(self.t) - 1, 3, self.nx))
-        Jtau3[:, :, : 3 * M1] = np.einsum("nm,j,jk->njmk", dB, Isp, np.eye(3)).reshape(
-            len(self.t) - 1, 3, -1
-        )
-        Jtau = Jtau3.reshape(-1, self.nx)
+        Jtau = self._torque_jacobian()  # constant: the torques are linear in x
         lo = model.q_lower[model.arm] + JOINT_MARGIN
         hi = model.q_upper[model.arm] - JOINT_MARGIN
         r_lim = model.dq_max[model.arm] * INNER
@@ -722,6 +708,22 @@ class Problem:
             ineq = np.concatenate([ineq, ratio - SIDE_MARGIN])
             d_ineq = np.vstack([d_ineq, np.einsum("nk,nkx->nx", dratio, S[1:])])
         return Evaluation(obj, eq, ineq, d_obj, d_eq, d_ineq), q, S
+
+    def _torque_jacobian(self) -> Array:
+        """((N_out - 1) 3, nx) the derivative of the scaled torque rows τ_r / (τ_max INNER)
+        on the output samples by x: constant (the torques are linear in the wheel rates'
+        control points), computed once."""
+        s, M1 = self.scenario, self.basis.n_knots - 1
+        key = ("torque", s.tau_max, s.dt, self.nx, self.t.tobytes())
+        if key not in self._basis_memo:
+            B_out = self._basis_at(self.t)[0][:, 1:]
+            dB = np.diff(B_out, axis=0) / s.dt / (s.tau_max * INNER) * SCALE["wheel"]
+            J = np.zeros((len(self.t) - 1, 3, self.nx))
+            J[:, :, : 3 * M1] = np.einsum(
+                "nm,j,jk->njmk", dB, self.model.wheel_spin_inertia, np.eye(3)
+            ).reshape(len(self.t) - 1, 3, -1)
+            self._basis_memo[key] = J.reshape(-1, self.nx)
+        return self._basis_memo[key]
 
     def _rollout_sens(self, blocks: list[Array], t: Array) -> tuple[Array, ...]:
         """φ_m (len(t), 7) from eq. (3) by RK4 on grid t, its sensitivity (len(t), 7, nx),
