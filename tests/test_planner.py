@@ -3,6 +3,8 @@ from finite-differenced poses), and the cases have their defining properties."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -208,6 +210,7 @@ def test_rollout_sensitivities_match_finite_differences(model, case):
     central differences of the plain rollout (angles at every sample, every 4th entry of x).
     The kinematics both rollouts keep from their nodes are those of the angles there."""
     from dmc._derivative_kernels import kinematics_jac_batch
+    from dmc.dmc_maps import arm_rates_from_wheels
     from dmc.momentum import dmc_kinematics, kernel_constants
 
     prob = build_problem(model, PAPER_SCENARIO.with_(case=case, n_knots=5))
@@ -217,10 +220,17 @@ def test_rollout_sensitivities_match_finite_differences(model, case):
     ref = kinematics_jac_batch(np.ascontiguousarray(q), *kernel_constants(model)[1:])
     for got, want in zip(at_nodes, ref, strict=True):
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-14)
-    q_plain, K = prob._rollout([C[None] for C in prob._blocks(x)], prob.t_opt)
+    q_plain, K, dq_plain = prob._rollout([C[None] for C in prob._blocks(x)], prob.t_opt)
     K_ref = dmc_kinematics(model, q_plain[0])
     for got, want in zip(K, K_ref, strict=True):
         np.testing.assert_allclose(got[0], want, rtol=1e-12, atol=1e-14)
+    # the arm rates it keeps from its nodes (the last one included) are eq. (3) there
+    blocks, B_t = prob._blocks(x), prob._basis_at(prob.t_opt)[0]
+    z = B_t @ blocks[1] if case == "C4" else None
+    rates = arm_rates_from_wheels(
+        K_ref.Ht_bm, K_ref.Ht_br, B_t @ blocks[0], prob.inverse, z, prob.pivots
+    )
+    np.testing.assert_allclose(dq_plain[0], rates, rtol=1e-10, atol=1e-14)
     h = 1e-6
     for k in range(0, prob.nx, 4):
         e = np.zeros(prob.nx)
@@ -304,14 +314,20 @@ def test_a_grasp_point_out_of_reach_comes_with_one_within_reach(variant_models):
 
 
 def test_torque_limit_too_low(model):
-    """A hundredth of the paper's torque limit: the closest plan found keeps near the limit
-    and still ends far from the grasp point; the answer names the torque first, with its
-    remedy, and the rest it breaks."""
-    with pytest.raises(InfeasiblePlanError, match=r"the wheel torque reaches \S+ N m") as exc:
+    """A hundredth of the paper's torque limit: the closest plan found keeps the wheels at
+    (or just over) the limit and still ends far from the grasp point; the answer names the
+    torque limit with its remedy, whichever start came closest, and lists the rest it
+    breaks."""
+    with pytest.raises(InfeasiblePlanError) as exc:
         plan(model, PAPER_SCENARIO.with_(tau_max=0.002))
-    assert exc.value.constraint == "wheel_torque"
-    assert exc.value.broken[0] == "wheel_torque" and "reach" in exc.value.broken
-    assert "(raise the limit or the final time)" in str(exc.value)
+    assert "reach" in exc.value.broken
+    text = str(exc.value)
+    assert re.search(
+        r"the wheel torque reaches \S+ N m, over its limit|the wheels are at their torque "
+        r"limit for \d+% of the motion",
+        text,
+    )
+    assert "raise the limit or the final time" in text
     assert exc.value.report is not None and exc.value.report.iterations > 0
 
 

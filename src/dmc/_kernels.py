@@ -292,9 +292,10 @@ def rollout_wheels(
 
     U: (B, 4N, 3) wheel rates at the RK4 stage times (t_k, t_k+h/2, t_k+h/2, t_k+h) of each
     step k; Z: (B, 4N, 7) or (B, 0, 0) null-space rates; h: (N,) steps [s].
-    Returns Q (B, N+1, 7) and :func:`arm_state` at the N+1 nodes (each step's first stage
+    Returns Q (B, N+1, 7), :func:`arm_state` at the N+1 nodes (each step's first stage
     evaluates it there): H̃_bm (B, N+1, 3, 7), J* (B, N+1, 3, 7), r_h rel. and r_g rel.
-    (B, N+1, 3).
+    (B, N+1, 3), and the arm rates φ̇_m there (B, N+1, 7): the first stage's, and at the last
+    node eq. (3) with the last stage's rates (its time is t_N).
     """
     B = U.shape[0]
     N = h.shape[0]
@@ -304,6 +305,7 @@ def rollout_wheels(
     Jsn = np.zeros((B, N + 1, 3, 7), dt)
     pen = np.zeros((B, N + 1, 3), dt)
     rgn = np.zeros((B, N + 1, 3), dt)
+    DQn = np.zeros((B, N + 1, 7), dt)
     for b in range(B):
         Ht = np.zeros((3, 7), dt)
         Js = np.zeros((3, 7), dt)
@@ -332,6 +334,8 @@ def rollout_wheels(
                         Htn[b, n], Jsn[b, n], pen[b, n], rgn[b, n], ws,
                     )  # fmt: skip
                     arm_rates(Htn[b, n], Ht_br, U[b, 4 * n], zz, mode, piv, kk[s])
+                    for j in range(7):
+                        DQn[b, n, j] = kk[s, j]
                     continue
                 arm_state_ws(
                     ys, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
@@ -345,4 +349,6 @@ def rollout_wheels(
             y, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
             Htn[b, N], Jsn[b, N], pen[b, N], rgn[b, N], ws,
         )  # fmt: skip
-    return Q, Htn, Jsn, pen, rgn
+        zz = Z[b, 4 * N - 1] if Z.shape[1] > 0 else empty
+        arm_rates(Htn[b, N], Ht_br, U[b, 4 * N - 1], zz, mode, piv, DQn[b, N])
+    return Q, Htn, Jsn, pen, rgn, DQn

@@ -100,7 +100,7 @@ MAX_OPT_STEPS = 200  # RK4 steps the optimizer integrates eq. (3) with (C2-C4)
 #: dense clearance check is made at these steps: 5 would halve the decoding (9 ms of a
 #: 90 ms warm C2 re-solve on corner_mount), but let a dip between check points go 4x deeper.
 DENSE = 10
-MEMO_SIZE = 8  # evaluations (and decoded motions) a problem keeps, the newest
+MEMO_SIZE = 9  # evaluations (and decoded motions) a problem keeps, the newest
 
 
 class Evaluation(NamedTuple):
@@ -377,8 +377,9 @@ class Problem:
             if self.case == "C1":
                 self._remember(key, (t, self.q_opt(x, t)))
             else:  # the rollout's own kinematics at its nodes are kept with it
-                q, K = self._rollout([C[None] for C in self._blocks(x)], t)
+                q, K, dq = self._rollout([C[None] for C in self._blocks(x)], t)
                 self._remember(("fine K", key[1]), DmcKinematics(*(a[0] for a in K)))
+                self._remember(("fine dq", key[1]), dq[0])
                 self._remember(key, (t, q[0]))
         return self._memo[key]
 
@@ -397,10 +398,13 @@ class Problem:
         grows fast near a configuration where H̃_bm, or C3's pivot columns, is singular)."""
         t = self.fine_motion(x)[0]
         blocks = self._blocks(x)
-        B_t = self._basis_at(t)[0]
         if self.case == "C1":
-            return B_t @ blocks[0]
-        return self._wheel_case_rates(self._fine_kinematics(x), B_t, blocks)[1]
+            return self._basis_at(t)[0] @ blocks[0]
+        key = ("fine dq", np.asarray(x, dtype=float).tobytes())
+        if key not in self._memo:  # forgotten since the rollout: eq. (3) at its angles
+            B_t = self._basis_at(t)[0]
+            self._remember(key, self._wheel_case_rates(self._fine_kinematics(x), B_t, blocks)[1])
+        return self._memo[key]
 
     def basic_det_ratio(self, Ht_bm: Array) -> Array:
         """C3: det of the basic solution's 3x3 matrix (the three moving joints' columns of
@@ -549,8 +553,7 @@ class Problem:
             )
         else:
             blocks = self.control_points(X)
-            q, K = self._opt_rollout(X, blocks)
-            _, dq = self._wheel_case_rates(K, self._basis_at(t)[0], blocks)
+            q, K, dq = self._opt_rollout(X, blocks)
             u_out = np.einsum("nm,bmj->bnj", self._basis_at(self.t)[0], blocks[0])
             tau = model.wheel_spin_inertia * np.diff(u_out, axis=1) / s.dt
             rate = dq[:, 1:] / (model.dq_max[model.arm] * INNER)
@@ -754,9 +757,10 @@ class Problem:
         piv = np.asarray(self.pivots if self.pivots is not None else (0, 1, 2), dtype=np.int64)
         return mode, piv
 
-    def _rollout(self, blocks: list[Array], t: Array) -> tuple[Array, DmcKinematics]:
+    def _rollout(self, blocks: list[Array], t: Array) -> tuple[Array, DmcKinematics, Array]:
         """Arm angles (B, len(t), 7) from eq. (3) by RK4 on grid t, for B copies of the
-        profiles, and ``dmc_kinematics`` there (each RK4 step evaluates it at its node)."""
+        profiles, ``dmc_kinematics`` there (each RK4 step evaluates it at its node) and the
+        arm rates φ̇_m there (B, len(t), 7), eq. (3) at the nodes."""
         stage_t = _stage_times(t)
         Bst = self._basis_at(stage_t)[0]
         U = np.ascontiguousarray(np.einsum("nm,bmj->bnj", Bst, blocks[0]))
@@ -767,13 +771,13 @@ class Problem:
         mode, piv = self._kernel_mode()
         q0 = np.asarray(self.scenario.q0_arm, dtype=U.dtype)
         consts = kernel_constants(self.model)
-        Q, Ht_bm, J_star, p_ee, r_g = _kernels.rollout_wheels(
+        Q, Ht_bm, J_star, p_ee, r_g, dQ = _kernels.rollout_wheels(
             q0, U, Z, np.diff(t), mode, piv, *consts
         )
         Ht_br = np.broadcast_to(consts[0], (*Q.shape[:-1], 3, 3))
-        return Q, DmcKinematics(Ht_bm, Ht_br, J_star, p_ee, r_g)
+        return Q, DmcKinematics(Ht_bm, Ht_br, J_star, p_ee, r_g), dQ
 
-    def _opt_rollout(self, X: Array, blocks: list[Array]) -> tuple[Array, DmcKinematics]:
+    def _opt_rollout(self, X: Array, blocks: list[Array]) -> tuple[Array, DmcKinematics, Array]:
         """:meth:`_rollout` on the optimizer grid of X (B, nx) (full) with control points
         ``blocks``; for one x it is kept, so that the screening of a start and its
         evaluation (or a line search's trial and its values) share one rollout."""
@@ -807,8 +811,8 @@ class Problem:
             # same steps as dmc.rollout.rollout_wheel_rates on that grid, which the tests
             # compare it with), at the output samples
             q = self.fine_motion(x)[1][:: self.substeps]
-            K = DmcKinematics(*(a[:: self.substeps] for a in self._fine_kinematics(x)))
-            u, dq = self._wheel_case_rates(K, B_t, blocks)
+            u = B_t @ blocks[0]
+            dq = self.fine_arm_rates(x)[:: self.substeps]
             q_rw = q0_rw + A_t @ blocks[0]  # exact integral of the wheel-rate spline
         traj = dmc_trajectory(model, self.t, q, dq, q_rw, u)
         R_ee = link_poses(model, np.hstack([traj.q_arm, traj.q_rw])).R[:, model.ee_body]

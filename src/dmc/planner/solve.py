@@ -57,6 +57,10 @@ from dmc.trajectory import Trajectory
 POS_TOL = 1e-3  # [m] eq. (5)
 VEL_TOL = 1e-4  # [m/s] eq. (6)
 TAU_RTOL = 1e-6  # relative slack on eq. (8)
+#: a plan that ends short of the grasp point with the wheels at TAU_BINDING of their torque
+#: limit at TAU_BINDING_SHARE of its samples or more is answered with the limit's remedy (the
+#: paper's C2 at a hundredth of its limit: 72 % of the samples, 579 mm short)
+TAU_BINDING, TAU_BINDING_SHARE = 0.99, 0.25
 JOINT_TOL = 1e-6  # [rad] eq. (7)
 #: SLSQP stops when an iteration shortens the path by less than this [m] (0.1 mm). Path length
 #: is invariant to re-timing, so the optimum is a flat valley; with the clearance active along
@@ -650,11 +654,18 @@ def _broken(problem: Problem, traj: Trajectory, m: Metrics, x: NDArray | None) -
             "move the grasp point, lower the clearance or try another case",
         ))  # fmt: skip
     if m.final_position_error_m > POS_TOL:
+        # short of the grasp point with the wheels held at their torque limit: the limit binds
+        at_limit = float(np.mean(np.abs(traj.tau_rw).max(axis=1) >= TAU_BINDING * s.tau_max))
+        binds = at_limit >= TAU_BINDING_SHARE and all(b.constraint != "wheel_torque" for b in out)
         out.append(_Broken(
             "reach",
             m.final_position_error_m,
             f"the end effector ends {m.final_position_error_m * 1e3:.3g} mm from the target "
             f"(tolerance {POS_TOL * 1e3:g} mm)",
+            f"the wheels are at their torque limit for {at_limit:.0%} of the motion: raise the "
+            f"limit or the final time"
+            if binds
+            else "",
         ))  # fmt: skip
     if m.final_velocity_error_mps > VEL_TOL:
         out.append(_Broken(
