@@ -59,7 +59,7 @@ VEL_TOL = 1e-4  # [m/s] eq. (6)
 TAU_RTOL = 1e-6  # relative slack on eq. (8)
 #: a plan that ends short of the grasp point with the wheels at TAU_BINDING of their torque
 #: limit at TAU_BINDING_SHARE of its samples or more is answered with the limit's remedy (the
-#: paper's C2 at a hundredth of its limit: 72 % of the samples, 579 mm short)
+#: paper's C2 at a hundredth of its limit: 52 % of the samples, 579 mm short)
 TAU_BINDING, TAU_BINDING_SHARE = 0.99, 0.25
 JOINT_TOL = 1e-6  # [rad] eq. (7)
 #: SLSQP stops when an iteration shortens the path by less than this [m] (0.1 mm). Path length
