@@ -561,3 +561,107 @@ def wheel_chain_rule(Js, dJs, dq, Fq, Au, Nz, B1, S, wts, eps, scale_w, scale_z,
                 acc += Js[n, i, j] * Ddq[n, j, k] + Dvq[i, j] * S[n, j, k]
             Dv_last[i, k] = acc
     return Ddq, v, obj, d_obj, Dv_last
+
+
+@njit(cache=True, nogil=True)
+def c1_chain_rule(Ht, Js, dHt, dJs, dq, Hbr_inv, A1, B1, wts, eps, scale):
+    """C1's outputs at its N samples and their derivatives by x, in one pass: the angles are
+    φ_m(t_0) + A1 C and the rates B1 C (A1, B1 (N, M1): the spline's integral and value at
+    the samples for the M1 free control points; x = C (M1, 7) row-major / ``scale``). From the
+    kinematics at the samples (H̃_bm, J* (N, 3, 7) and their angle derivatives dHt, dJs (N, 3,
+    7, 7)), the arm rates φ̇_m (N, 7) and H̃_br⁻¹ (3, 3): the wheel rates eq. (4) gives
+    u = -H̃_br⁻¹ H̃_bm φ̇_m (N, 3) and du/dx (N, 3, nx), the end-effector velocity v = J* φ̇_m
+    (N, 3), the path length Σ wts |v|_ε (|v|_ε = sqrt(|v|² + eps²)), its gradient (nx,) and
+    dv/dx at the last sample (3, nx)."""
+    N, M1 = A1.shape
+    nx = M1 * 7
+    u = np.zeros((N, 3))
+    v = np.zeros((N, 3))
+    Ju = np.zeros((N, 3, nx))
+    d_obj = np.zeros(nx)
+    Jv_last = np.zeros((3, nx))
+    obj = 0.0
+    Hq = np.zeros((3, 7))  # ∂(H̃_bm φ̇_m)/∂φ_m at fixed rates
+    Duq = np.zeros((3, 7))
+    Dudq = np.zeros((3, 7))
+    Dvq = np.zeros((3, 7))
+    ga = np.zeros(7)  # the path length's weight times vᵀ ∂v/∂φ_m (on A1)
+    gb = np.zeros(7)  # ... times vᵀ J* (on B1)
+    for n in range(N):
+        for i in range(3):
+            for l in range(7):
+                acc = 0.0
+                for k in range(7):
+                    acc += dHt[n, i, k, l] * dq[n, k]
+                Hq[i, l] = acc
+        sq = 0.0
+        for a in range(3):
+            acc_u = 0.0
+            acc_v = 0.0
+            for k in range(7):
+                h = 0.0
+                for i in range(3):
+                    h += Hbr_inv[a, i] * Ht[n, i, k]
+                Dudq[a, k] = -h
+                acc_u -= h * dq[n, k]
+                acc_v += Js[n, a, k] * dq[n, k]
+            u[n, a] = acc_u
+            v[n, a] = acc_v
+            sq += acc_v * acc_v
+            for l in range(7):
+                h = 0.0
+                for i in range(3):
+                    h += Hbr_inv[a, i] * Hq[i, l]
+                Duq[a, l] = -h
+                acc = 0.0
+                for j in range(7):
+                    acc += dJs[n, a, j, l] * dq[n, j]
+                Dvq[a, l] = acc
+        for a in range(3):
+            for m in range(M1):
+                am = A1[n, m] * scale
+                bm = B1[n, m] * scale
+                for j in range(7):
+                    Ju[n, a, 7 * m + j] = Duq[a, j] * am + Dudq[a, j] * bm
+        speed = np.sqrt(sq + eps * eps)
+        obj += wts[n] * speed
+        w = wts[n] / speed
+        for j in range(7):
+            g1 = 0.0
+            g2 = 0.0
+            for a in range(3):
+                g1 += v[n, a] * Dvq[a, j]
+                g2 += v[n, a] * Js[n, a, j]
+            ga[j] = w * g1
+            gb[j] = w * g2
+        for m in range(M1):
+            am = A1[n, m] * scale
+            bm = B1[n, m] * scale
+            for j in range(7):
+                d_obj[7 * m + j] += ga[j] * am + gb[j] * bm
+        if n == N - 1:
+            for a in range(3):
+                for m in range(M1):
+                    am = A1[n, m] * scale
+                    bm = B1[n, m] * scale
+                    for j in range(7):
+                        Jv_last[a, 7 * m + j] = Dvq[a, j] * am + Js[n, a, j] * bm
+    return u, v, Ju, obj, d_obj, Jv_last
+
+
+@njit(cache=True, nogil=True)
+def c1_sample_rows(G, A1, samples, scale):
+    """C1's rows (I, M1 7) for quantities with gradients G (I, 7) in the arm angles of the
+    samples ``samples`` (I,): φ_m(t_n) = φ_m(t_0) + Σ_m A1[n, m] C_m is linear in the control
+    points, so row i is the outer product A1[samples[i]] ⊗ G[i] times ``scale``."""
+    n_items, M1 = G.shape[0], A1.shape[1]
+    out = np.zeros((n_items, M1 * 7))
+    for i in range(n_items):
+        s = samples[i]
+        for m in range(M1):
+            a = A1[s, m] * scale
+            if a == 0.0:
+                continue
+            for j in range(7):
+                out[i, 7 * m + j] = a * G[i, j]
+    return out

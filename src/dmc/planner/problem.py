@@ -490,10 +490,9 @@ class Problem:
         if G is None:
             return D - margin, None
         n = np.ascontiguousarray(items[:, 0])
-        if self.case == "C1":
-            A1 = self._basis_at(self.t_opt)[1][:, 1:]
-            rows = A1[n][:, :, None] * (G * SCALE["arm"])[:, None, :]  # (I, M, 7): x = (m, j)
-            return D - margin, rows.reshape(len(items), -1)
+        if self.case == "C1":  # row i: A1[n_i] ⊗ ∂d/∂φ_m, x = (m, j)
+            A1 = np.ascontiguousarray(self._basis_at(self.t_opt)[1][:, 1:])
+            return D - margin, _derivative_kernels.c1_sample_rows(G, A1, n, SCALE["arm"])
         assert dqdx is not None
         return D - margin, _derivative_kernels.sample_chain_rule(G, dqdx, n)
 
@@ -585,8 +584,9 @@ class Problem:
 
     def _c1_with_jacobian(self, x: Array) -> Evaluation:
         """C1 exploits that every output at sample i depends on (φ_m(t_i), φ̇_m(t_i)) only:
-        complex steps in the 7 angles per sample (7 N configurations instead of nx N), the
-        linear dependence on the rates exactly, then the chain rule through the spline."""
+        exact derivatives in the 7 angles per sample (``kinematics_jac_batch``), the linear
+        dependence on the rates, then the chain rule through the spline
+        (``c1_chain_rule``)."""
         s, model = self.scenario, self.model
         (C,) = self.control_points(x[None, :])
         C = C[0]
@@ -597,31 +597,20 @@ class Problem:
         Ht_bm, J_star, dHt, dJs, rel, drel = _derivative_kernels.kinematics_jac_batch(
             np.ascontiguousarray(q), *consts[1:]
         )
-        Hbr_inv = np.linalg.inv(consts[0])
-        u = -np.einsum("ij,njk,nk->ni", Hbr_inv, Ht_bm, dq)  # eq. (4)
-        v = np.einsum("nij,nj->ni", J_star, dq)
-        Du_q = -np.einsum("ij,njkl,nk->nil", Hbr_inv, dHt, dq)  # (N, 3, 7)
-        Dv_q = np.einsum("nijl,nj->nil", dJs, dq)
-        Du_dq = -np.einsum("ij,njk->nik", Hbr_inv, Ht_bm)
-        Dv_dq = J_star
-        scale = SCALE["arm"]
-        A1, B1 = A_t[:, 1:], B_t[:, 1:]
-
-        def chain(Dq: Array, Ddq: Array) -> Array:  # (N, a, 7) -> (N, a, nx)
-            J = np.einsum("iaj,im->iamj", Dq, A1) + np.einsum("iaj,im->iamj", Ddq, B1)
-            return J.reshape(J.shape[0], J.shape[1], -1) * scale
-
-        Ju, Jv = chain(Du_q, Du_dq), chain(Dv_q, Dv_dq)
-        speed = np.sqrt(np.sum(v * v, axis=-1) + EPS_SPEED**2)
         w = np.full(len(self.t), s.dt)
         w[0] = w[-1] = s.dt / 2
-        obj = float(np.sum(w * speed))
-        d_obj = np.einsum("n,ni,nik->k", w / speed, v, Jv)
+        scale = SCALE["arm"]
+        A1, B1 = A_t[:, 1:], B_t[:, 1:]
+        # eq. (4)'s wheel rates, v, the path length and their derivatives by x
+        u, v, Ju, obj, d_obj, Jv_last = _derivative_kernels.c1_chain_rule(
+            Ht_bm, J_star, dHt, dJs, dq, np.linalg.inv(consts[0]), np.ascontiguousarray(A1),
+            np.ascontiguousarray(B1), w, EPS_SPEED, scale,
+        )  # fmt: skip
         p_f = rel[-1] + self.r_g0  # eq. (5): the centre of mass stays at r_g0
         Dp = drel[-1]  # (3, 7)
         Jp = np.einsum("aj,m->amj", Dp, A1[-1]).reshape(3, -1) * scale
         eq = np.concatenate([p_f - np.asarray(s.target), (v[-1] - self.v_capture) * VEL_SCALE])
-        d_eq = np.vstack([Jp, Jv[-1] * VEL_SCALE])
+        d_eq = np.vstack([Jp, Jv_last * VEL_SCALE])
         if s.match_orientation:
             Dq_f = np.einsum("m,jk->jmk", A1[-1], np.eye(7)).reshape(7, -1) * scale
             Ddq_f = np.einsum("m,jk->jmk", B1[-1], np.eye(7)).reshape(7, -1) * scale
@@ -634,7 +623,7 @@ class Problem:
         Jtau = (Isp[None, :, None] * (Ju[1:] - Ju[:-1]) / s.dt / tau_lim).reshape(-1, self.nx)
         lo = model.q_lower[model.arm] + JOINT_MARGIN
         hi = model.q_upper[model.arm] - JOINT_MARGIN
-        Jq = (np.einsum("im,jk->ijmk", A1, np.eye(7)) * scale).reshape(-1, self.nx)
+        Jq = self._c1_angle_jacobian()  # constant: the angles are linear in x
         ineq = [1 - tau.ravel(), 1 + tau.ravel(), (q - lo).ravel(), (hi - q).ravel()]
         d_ineq = [-Jtau, Jtau, Jq, -Jq]
         if self.wheel_speed_rows:
@@ -644,6 +633,16 @@ class Problem:
             ineq += [1 - rate, 1 + rate]
             d_ineq += [-Jrate, Jrate]
         return Evaluation(obj, eq, np.concatenate(ineq), d_obj, d_eq, np.vstack(d_ineq))
+
+    def _c1_angle_jacobian(self) -> Array:
+        """(N 7, nx) C1's derivative of the angles at the samples by x: A1 ⊗ E scaled,
+        constant (the angles are linear in the control points), computed once."""
+        key = ("c1 angles", self.nx, self.t.tobytes())
+        if key not in self._basis_memo:
+            A1 = self._basis_at(self.t)[1][:, 1:]
+            J = np.einsum("im,jk->ijmk", A1, np.eye(7)) * SCALE["arm"]
+            self._basis_memo[key] = J.reshape(-1, self.nx)
+        return self._basis_memo[key]
 
     def _wheel_with_jacobian(self, x: Array) -> tuple[Evaluation, Array, Array]:
         """C2-C4 with exact derivatives: the RK4 rollout carries its forward sensitivities
