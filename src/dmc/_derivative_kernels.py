@@ -493,6 +493,25 @@ def sample_chain_rule(G, dqdx, samples):
 
 
 @njit(cache=True, nogil=True)
+def _path_terms(v, Js, Dvq, wt, eps, gJ, gD):
+    """One sample's share of the path length Σ wt |v|_ε (|v|_ε = sqrt(|v|² + eps²)): returns
+    wt |v|_ε and fills the weights of its gradient, gJ (7,) = (wt / |v|_ε) vᵀ J* (on dφ̇_m/dx)
+    and gD (7,) = (wt / |v|_ε) vᵀ ∂v/∂φ_m (on dφ_m/dx), from the end-effector velocity v (3,),
+    J* (3, 7) and ∂v/∂φ_m at fixed rates Dvq (3, 7)."""
+    speed = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2] + eps * eps)
+    w = wt / speed
+    for j in range(7):
+        g = 0.0
+        h = 0.0
+        for i in range(3):
+            g += v[i] * Js[i, j]
+            h += v[i] * Dvq[i, j]
+        gJ[j] = w * g
+        gD[j] = w * h
+    return wt * speed
+
+
+@njit(cache=True, nogil=True)
 def wheel_chain_rule(Js, dJs, dq, Fq, Au, Nz, B1, S, wts, eps, scale_w, scale_z, has_z):
     """The chain rule of C2-C4's outputs at the N nodes of the optimizer's grid, in one pass
     (no (N, 3, nx) temporaries): with the angles' sensitivities S = dφ_m/dx (N, 7, nx), the
@@ -527,29 +546,17 @@ def wheel_chain_rule(Js, dJs, dq, Fq, Au, Nz, B1, S, wts, eps, scale_w, scale_z,
                 if has_z:
                     for j in range(7):
                         Ddq[n, i, 3 * M1 + 7 * m + j] += Nz[n, i, j] * b * scale_z
-        sq = 0.0
         for i in range(3):
             acc = 0.0
             for j in range(7):
                 acc += Js[n, i, j] * dq[n, j]
             v[n, i] = acc
-            sq += acc * acc
             for l in range(7):
                 acc = 0.0
                 for j in range(7):
                     acc += dJs[n, i, j, l] * dq[n, j]
                 Dvq[i, l] = acc
-        speed = np.sqrt(sq + eps * eps)
-        obj += wts[n] * speed
-        w = wts[n] / speed
-        for j in range(7):
-            g = 0.0
-            h = 0.0
-            for i in range(3):
-                g += v[n, i] * Js[n, i, j]
-                h += v[n, i] * Dvq[i, j]
-            gv[j] = w * g
-            hv[j] = w * h
+        obj += _path_terms(v[n], Js[n], Dvq, wts[n], eps, gv, hv)
         for j in range(7):
             for k in range(nx):
                 d_obj[k] += gv[j] * Ddq[n, j, k] + hv[j] * S[n, j, k]
@@ -594,7 +601,6 @@ def c1_chain_rule(Ht, Js, dHt, dJs, dq, Hbr_inv, A1, B1, wts, eps, scale):
                 for k in range(7):
                     acc += dHt[n, i, k, l] * dq[n, k]
                 Hq[i, l] = acc
-        sq = 0.0
         for a in range(3):
             acc_u = 0.0
             acc_v = 0.0
@@ -607,7 +613,6 @@ def c1_chain_rule(Ht, Js, dHt, dJs, dq, Hbr_inv, A1, B1, wts, eps, scale):
                 acc_v += Js[n, a, k] * dq[n, k]
             u[n, a] = acc_u
             v[n, a] = acc_v
-            sq += acc_v * acc_v
             for l in range(7):
                 h = 0.0
                 for i in range(3):
@@ -623,17 +628,7 @@ def c1_chain_rule(Ht, Js, dHt, dJs, dq, Hbr_inv, A1, B1, wts, eps, scale):
                 bm = B1[n, m] * scale
                 for j in range(7):
                     Ju[n, a, 7 * m + j] = Duq[a, j] * am + Dudq[a, j] * bm
-        speed = np.sqrt(sq + eps * eps)
-        obj += wts[n] * speed
-        w = wts[n] / speed
-        for j in range(7):
-            g1 = 0.0
-            g2 = 0.0
-            for a in range(3):
-                g1 += v[n, a] * Dvq[a, j]
-                g2 += v[n, a] * Js[n, a, j]
-            ga[j] = w * g1
-            gb[j] = w * g2
+        obj += _path_terms(v[n], Js[n], Dvq, wts[n], eps, gb, ga)
         for m in range(M1):
             am = A1[n, m] * scale
             bm = B1[n, m] * scale
