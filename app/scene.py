@@ -306,9 +306,7 @@ class ChaserScene:
             poses = link_poses(self.model, np.concatenate([q_arm, q_rw]))
             wxyz = wxyz_from_matrix(poses.R)
             with self.client.atomic():
-                for b, h in self._nodes.items():
-                    h.position = tuple(poses.p[b])
-                    h.wxyz = tuple(wxyz[b])
+                _place(self._nodes, poses.p, wxyz)
 
     def show_frame(self, t: float) -> None:
         """Move every body to its planned pose at time t [s] (and the ghost if shown)."""
@@ -328,15 +326,12 @@ class ChaserScene:
             with self.client.atomic():
                 if target is not None:  # the target turns during playback (a spinning one)
                     self.target.position, self.target.wxyz = target
+                _place(self._nodes, poses.p, wxyz)
                 for b, h in self._nodes.items():
-                    h.position = tuple(poses.p[b])
-                    h.wxyz = tuple(wxyz[b])
                     self._set_tint(b, h, k)
                 if ghost is not None:
                     gw = wxyz_from_matrix(ghost.R)
-                    for b, h in self._ghost.items():
-                        h.position = tuple(ghost.p[b])
-                        h.wxyz = tuple(gw[b])
+                    _place(self._ghost, ghost.p, gw)
                     angle = math.degrees(2 * math.acos(min(1.0, abs(float(gw[0][0])))))
                     self.ghost_label.text = (
                         f"without wheels: base turned {angle:.2f}°, grasp missed by "
@@ -363,3 +358,11 @@ class ChaserScene:
     def body_position(self, name: str) -> np.ndarray:
         """Current world position of a body's scene node (for tests)."""
         return np.asarray(self._nodes[self.model.body(name)].position)
+
+
+def _place(handles: dict, p, wxyz) -> None:
+    """Put each body's scene node at its pose: positions p (n_bodies, 3) [m] and orientations
+    wxyz (n_bodies, 4), indexed by the handles' body indices."""
+    for b, h in handles.items():
+        h.position = tuple(p[b])
+        h.wxyz = tuple(wxyz[b])

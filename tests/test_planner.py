@@ -168,17 +168,24 @@ def test_problem_is_inspectable_and_gradients_exact(model, case):
     ev = prob.evaluate(x, jacobian=True)
     assert ev.eq.shape == (6,)
     assert ev.d_eq.shape == (6, prob.nx) and ev.d_ineq.shape == (len(ev.ineq), prob.nx)
+    _check_gradients(prob, x, ev, max(1, prob.nx // 5), ineq=True)
+
+
+def _check_gradients(prob, x, ev, stride: int, ineq: bool) -> None:
+    """``ev``'s derivatives (of the objective, the equality rows and, with ``ineq``, the
+    inequality rows) at x against central differences in every ``stride``-th entry of x."""
     h = 1e-6
-    for k in range(0, prob.nx, max(1, prob.nx // 5)):
+    for k in range(0, prob.nx, stride):
         e = np.zeros(prob.nx)
         e[k] = h
         hi, lo = prob.evaluate(x + e), prob.evaluate(x - e)
         fd_obj = (hi.objective - lo.objective) / (2 * h)
         assert ev.d_objective[k] == pytest.approx(fd_obj, rel=1e-5, abs=1e-9)
         np.testing.assert_allclose(ev.d_eq[:, k], (hi.eq - lo.eq) / (2 * h), rtol=1e-5, atol=1e-7)
-        np.testing.assert_allclose(
-            ev.d_ineq[:, k], (hi.ineq - lo.ineq) / (2 * h), rtol=1e-5, atol=1e-7
-        )
+        if ineq:
+            np.testing.assert_allclose(
+                ev.d_ineq[:, k], (hi.ineq - lo.ineq) / (2 * h), rtol=1e-5, atol=1e-7
+            )
 
 
 @pytest.mark.parametrize("case", ("C1", "C4"))
@@ -193,15 +200,7 @@ def test_capture_rows_gradients_are_exact(model, case):
     x = prob.x0 + 0.01 * np.random.default_rng(3).normal(size=prob.nx)
     ev = prob.evaluate(x, jacobian=True)
     assert len(ev.eq) > 6
-    h = 1e-6
-    for k in range(0, prob.nx, max(1, prob.nx // 7)):
-        e = np.zeros(prob.nx)
-        e[k] = h
-        hi, lo = prob.evaluate(x + e), prob.evaluate(x - e)
-        assert ev.d_objective[k] == pytest.approx(
-            (hi.objective - lo.objective) / (2 * h), rel=1e-5, abs=1e-9
-        )
-        np.testing.assert_allclose(ev.d_eq[:, k], (hi.eq - lo.eq) / (2 * h), rtol=1e-5, atol=1e-7)
+    _check_gradients(prob, x, ev, max(1, prob.nx // 7), ineq=False)
 
 
 @pytest.mark.parametrize("case", ("C2", "C3", "C4"))
