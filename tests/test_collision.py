@@ -486,7 +486,7 @@ def test_c4_plans_near_the_limit_of_the_clearance_where_it_answered_no_plan(mode
     though with 6.4 cm C1 plans a motion that keeps 6.83 cm on the exact shapes: the
     optimizer's sphere chains ask up to 5 mm more than the shapes need. With the clearance
     kept on the exact shapes only, C4 plans; checked from the CSV with coal on the meshes."""
-    from dmc.planner.solve import TIGHT
+    from dmc.planner.chain import TIGHT
 
     s = PAPER_SCENARIO.with_(
         case="C4", target=(1.8189, -1.7341, 1.6678), v_final=(6.9e-3, 7.3e-3, -1.2e-3),
@@ -508,7 +508,7 @@ def test_a_request_the_spheres_leave_without_a_plan_is_planned_on_the_exact_shap
     alone: coal on the project's meshes, placed by Pinocchio, keeps the margin (less 1 mm);
     the end effector at t_f from the joint angles and the fixed centre of mass; the limits
     (7), (8)."""
-    from dmc.planner.solve import TIGHT
+    from dmc.planner.chain import TIGHT
 
     s = PAPER_SCENARIO.with_(case="C2", target=(1.7851, -1.7904, 1.6878))
     res = plan(model, s)
@@ -526,7 +526,7 @@ def test_a_request_on_another_grid_is_planned_from_the_default_grids_plan(model,
     1.93 m). The plan, checked from the exported CSV alone: coal on the project's meshes,
     placed by Pinocchio, keeps the margin (less 1 mm); the end effector at t_f from the joint
     angles and the fixed centre of mass; the limits (7), (8)."""
-    from dmc.planner.solve import DEFAULT_GRID
+    from dmc.planner.chain import DEFAULT_GRID
 
     s = PAPER_SCENARIO.with_(case="C2", n_knots=24)
     res = plan(model, s)
@@ -545,7 +545,7 @@ def test_a_request_the_other_starts_miss_is_planned_with_a_wider_screen(variant_
     the end effector at t_f from the joint angles and the fixed centre of mass; the limits
     (7), (8)."""
     from dmc.chaser_variants import VARIANTS, variant_scenario
-    from dmc.planner.solve import WIDE
+    from dmc.planner.chain import WIDE
 
     v = next(v for v in VARIANTS if v.name == "short_arm_tilted")
     model = variant_models[v.name]
@@ -565,8 +565,9 @@ def test_an_attempt_that_breaks_several_constraints_is_refused_naming_each(model
     end-effector velocity."""
     from dmc.export import save_plan
     from dmc.metrics import plan_metrics
+    from dmc.planner.acceptance import check_feasible, dense_clearance
     from dmc.planner.problem import build_problem
-    from dmc.planner.solve import PlanResult, SolverReport, check_feasible, dense_clearance
+    from dmc.planner.solve import PlanResult, SolverReport
 
     s = PAPER_SCENARIO.with_(case="C4")
     prob = build_problem(model, s)

@@ -395,10 +395,11 @@ def test_a_start_that_falls_back_to_the_straight_path_is_solved_once(model, case
     clearance screen, its clearance margin or its optimizer."""
     import sys
 
-    from dmc.planner.solve import NO_FLYABLE, SolverReport, one_blas_thread
+    from dmc.planner.chain import NO_FLYABLE
+    from dmc.planner.solve import SolverReport, one_blas_thread
 
     problem_module = sys.modules["dmc.planner.problem"]
-    solve_module = sys.modules["dmc.planner.solve"]
+    chain_module = sys.modules["dmc.planner.chain"]
     monkeypatch.setattr(problem_module, "flyable_path", lambda prob: None)  # C1 finds none
     runs = []
     report = SolverReport(
@@ -409,7 +410,7 @@ def test_a_start_that_falls_back_to_the_straight_path_is_solved_once(model, case
         runs.append((prob.x0.tobytes(), prob.screen_m, prob.clearance_pad, optimizer))
         raise InfeasiblePlanError("reach", 0.01, "the end effector ends 10 mm from it", report)
 
-    monkeypatch.setattr(solve_module, "solve", failing)
+    monkeypatch.setattr(chain_module, "solve", failing)
     with pytest.raises(InfeasiblePlanError) as err:
         plan(model, PAPER_SCENARIO.with_(case=case))
     assert len(runs) == len(set(runs)), "a start was solved twice"
@@ -433,9 +434,10 @@ def test_no_plan_names_what_the_closest_start_breaks(model, monkeypatch):
     start tried."""
     import sys
 
-    from dmc.planner.solve import PERTURBED, SolverReport
+    from dmc.planner.chain import PERTURBED
+    from dmc.planner.solve import SolverReport
 
-    solve_module = sys.modules["dmc.planner.solve"]
+    chain_module = sys.modules["dmc.planner.chain"]
     runs = []
 
     def report(violation):
@@ -457,7 +459,7 @@ def test_no_plan_names_what_the_closest_start_breaks(model, monkeypatch):
             broken, v, what = ("reach", "final_velocity"), 0.02, "ends 20 mm off, too fast"
         raise InfeasiblePlanError(broken[0], v, what, report(v), prob.x0.copy(), broken)
 
-    monkeypatch.setattr(solve_module, "solve", failing)
+    monkeypatch.setattr(chain_module, "solve", failing)
     with pytest.raises(InfeasiblePlanError) as err:
         plan(model, PAPER_SCENARIO.with_(case="C2"))
     e = err.value
@@ -502,7 +504,7 @@ def test_a_warm_start_that_leads_nowhere_is_continued_through_the_halfway_point(
     plans the request from there (converged, 2.81 m): a plan that keeps every constraint."""
     from dmc import InfeasiblePlanError
     from dmc.chaser_variants import VARIANTS, variant_scenario
-    from dmc.planner.solve import WARM_MAXITER
+    from dmc.planner.chain import WARM_MAXITER
 
     v = next(v for v in VARIANTS if v.name == "corner_mount")
     model = variant_models[v.name]
@@ -710,8 +712,9 @@ def test_the_optimizer_counts_each_final_state_row_converged_at_a_tenth_of_its_t
     of each final-state row: eq. (5)'s position, eq. (6)'s velocity and, when the orientation
     is matched, the gripper's turn rate (its axis rows are unitless); the other rows keep 1."""
     from dmc.capture import ANG_RATE_TOL
+    from dmc.planner.acceptance import POS_TOL, VEL_TOL
     from dmc.planner.problem import ANG_SCALE, VEL_SCALE
-    from dmc.planner.solve import FTOL, POS_TOL, VEL_TOL
+    from dmc.planner.solve import FTOL
 
     for s in (
         PAPER_SCENARIO.with_(case="C2"),

@@ -213,7 +213,7 @@ def test_a_warm_start_carries_the_hessian_through_the_planner(model, paper_plans
 
     from dmc import WarmStart, plan
 
-    solve_mod = importlib.import_module("dmc.planner.solve")
+    chain_mod = importlib.import_module("dmc.planner.chain")
 
     base = paper_plans["C2"]
     assert base.hessian is not None and base.hessian0 is None
@@ -229,7 +229,7 @@ def test_a_warm_start_carries_the_hessian_through_the_planner(model, paper_plans
     assert isinstance(base.warm_start, WarmStart)
     # a move further than CARRY_MAX_M: the plan's x, not its curvature
     far = base.scenario.with_(target=tuple(np.add(base.scenario.target, [0.0, 0.0, C1_FAR_M])))
-    assert C1_FAR_M > solve_mod.CARRY_MAX_M
+    assert C1_FAR_M > chain_mod.CARRY_MAX_M
     res = plan(model, far.with_(case="C1"), warm_start=paper_plans["C1"].warm_start)
     assert res.report.warm_started and res.hessian0 is None
 

@@ -12,8 +12,8 @@ import time
 
 from dmc.errors import DmcError
 from dmc.model import ChaserModel
+from dmc.planner.chain import plan
 from dmc.planner.scenario import CASES, PAPER_SCENARIO
-from dmc.planner.solve import plan
 
 
 def warm_up(model: ChaserModel | None = None, cases: tuple[str, ...] = tuple(CASES)) -> float:

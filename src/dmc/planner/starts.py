@@ -131,7 +131,7 @@ def check_clear_grasp(prob: Problem) -> None:
     the grasp point (isolated: elbow up or down; the motion must end at one of them) keeps the
     clearance there at t_f, measured on the exact shapes, as the plan's check measures it; else,
     if the guess's configuration does not keep it, head for the clearest one that does."""
-    from dmc.planner.solve import CLEARANCE_TOL
+    from dmc.planner.acceptance import CLEARANCE_TOL
 
     s, joints = prob.scenario, prob.pivots
     if joints is None or not s.avoid_collisions:

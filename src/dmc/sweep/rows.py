@@ -15,7 +15,7 @@ from typing import Any
 
 from dmc.errors import DmcError, InfeasiblePlanError, InputError
 from dmc.model import ChaserModel
-from dmc.planner.solve import plan
+from dmc.planner.chain import plan
 from dmc.sweep.spec import SweepSpec
 from dmc.warmup import warm_up as compile_kernels
 
