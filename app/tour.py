@@ -173,16 +173,19 @@ class Tour:
                     return "next"
                 continue
             if what == "pause":
-                self.paused = not self.paused
-                if self.paused:
+                paused = not self.paused
+                if paused:
                     left = max(0.0, end - time.monotonic())
                 else:
                     end = time.monotonic() + left
-                s.set_tour_paused(self.paused)
+                # the playback first, then the flag: whoever sees the tour paused sees the
+                # playback stopped too (a browser test read "paused" and "Playing" in between)
+                s.set_tour_paused(paused)
+                self.paused = paused
                 continue
             if what in ("next", "back", "exit"):
                 if self.paused:
-                    self.paused = False
                     s.set_tour_paused(False)
+                    self.paused = False
                 return what
         return "exit"
