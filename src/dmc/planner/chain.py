@@ -148,7 +148,8 @@ def plan(
         # - TIGHT: the clearance kept on the exact shapes only, from the closest iterate so
         #   far and from the case's start;
         # - PERTURBED: the case's start moved a little, in PERTURBED_STARTS fixed draws.
-        # (SciPy's SLSQP from the case's start came last until 2026-12-21: see OPTIMIZERS.)
+        # (SciPy's SLSQP from the case's start came last until 2026-12-21: see
+        # ``dmc.planner.solve.OPTIMIZERS``.)
         draws = np.random.default_rng(0).normal(size=(PERTURBED_STARTS, len(prob.x0)))
         # (each: how a plan from it is noted, what the answer lists if it finds none (None:
         # not on its own), its start (None: the closest iterate so far), screen, optimizer and
