@@ -16,6 +16,7 @@ from dmc.collision import sphere_distances
 from dmc.dmc_maps import wheel_rates_from_arm
 from dmc.errors import InfeasiblePlanError
 from dmc.momentum import dmc_kinematics
+from dmc.planner.acceptance import CLEARANCE_TOL
 from dmc.planner.guess import (
     clear_reach_configuration,
     isolated_reaches,
@@ -131,8 +132,6 @@ def check_clear_grasp(prob: Problem) -> None:
     the grasp point (isolated: elbow up or down; the motion must end at one of them) keeps the
     clearance there at t_f, measured on the exact shapes, as the plan's check measures it; else,
     if the guess's configuration does not keep it, head for the clearest one that does."""
-    from dmc.planner.acceptance import CLEARANCE_TOL
-
     s, joints = prob.scenario, prob.pivots
     if joints is None or not s.avoid_collisions:
         return
