@@ -512,6 +512,18 @@ def _path_terms(v, Js, Dvq, wt, eps, gJ, gD):
 
 
 @njit(cache=True, nogil=True)
+def _velocity_by_angles(dJs, dq, out):
+    """out (3, 7) = ∂v/∂φ_m at fixed rates, (∂J*/∂φ_m) φ̇_m, of the end-effector velocity
+    v = J* φ̇_m at one sample: dJs (3, 7, 7) [m/rad], dq (7,) [rad/s]."""
+    for i in range(3):
+        for l in range(7):
+            acc = 0.0
+            for j in range(7):
+                acc += dJs[i, j, l] * dq[j]
+            out[i, l] = acc
+
+
+@njit(cache=True, nogil=True)
 def wheel_chain_rule(Js, dJs, dq, Fq, Au, Nz, B1, S, wts, eps, scale_w, scale_z, has_z):
     """The chain rule of C2-C4's outputs at the N nodes of the optimizer's grid, in one pass
     (no (N, 3, nx) temporaries): with the angles' sensitivities S = dφ_m/dx (N, 7, nx), the
@@ -551,11 +563,7 @@ def wheel_chain_rule(Js, dJs, dq, Fq, Au, Nz, B1, S, wts, eps, scale_w, scale_z,
             for j in range(7):
                 acc += Js[n, i, j] * dq[n, j]
             v[n, i] = acc
-            for l in range(7):
-                acc = 0.0
-                for j in range(7):
-                    acc += dJs[n, i, j, l] * dq[n, j]
-                Dvq[i, l] = acc
+        _velocity_by_angles(dJs[n], dq[n], Dvq)
         obj += _path_terms(v[n], Js[n], Dvq, wts[n], eps, gv, hv)
         for j in range(7):
             for k in range(nx):
@@ -618,10 +626,7 @@ def c1_chain_rule(Ht, Js, dHt, dJs, dq, Hbr_inv, A1, B1, wts, eps, scale):
                 for i in range(3):
                     h += Hbr_inv[a, i] * Hq[i, l]
                 Duq[a, l] = -h
-                acc = 0.0
-                for j in range(7):
-                    acc += dJs[n, a, j, l] * dq[n, j]
-                Dvq[a, l] = acc
+        _velocity_by_angles(dJs[n], dq[n], Dvq)
         for a in range(3):
             for m in range(M1):
                 am = A1[n, m] * scale

@@ -612,7 +612,7 @@ class Problem:
         eq = np.concatenate([p_f - np.asarray(s.target), (v[-1] - self.v_capture) * VEL_SCALE])
         d_eq = np.vstack([Jp, Jv_last * VEL_SCALE])
         if s.match_orientation:
-            Dq_f = np.einsum("m,jk->jmk", A1[-1], np.eye(7)).reshape(7, -1) * scale
+            Dq_f = self._c1_angle_jacobian()[-7:]  # the last sample's angle rows
             Ddq_f = np.einsum("m,jk->jmk", B1[-1], np.eye(7)).reshape(7, -1) * scale
             rows, jac = self.capture_rows(q[-1], dq[-1], Dq_f, Ddq_f)
             assert jac is not None
