@@ -214,13 +214,15 @@ def test_rollout_sensitivities_match_finite_differences(model, case):
 
     prob = build_problem(model, PAPER_SCENARIO.with_(case=case, n_knots=5))
     x = prob.x0 + 0.01 * np.random.default_rng(2).normal(size=prob.nx)
-    q, S, *at_nodes = prob._rollout_sens(prob._blocks(x), prob.t_opt)
+    q, S, *at_nodes = prob._rollout_sens(prob.full(x), prob._blocks(prob.full(x)))
     np.testing.assert_allclose(q, prob.q_opt(x), atol=1e-12)
     ref = kinematics_jac_batch(np.ascontiguousarray(q), *kernel_constants(model)[1:])
     for got, want in zip(at_nodes, ref, strict=True):
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-14)
-    q_plain, K, dq_plain = prob._rollout([C[None] for C in prob._blocks(x)], prob.t_opt)
+    q_plain, K, dq_plain, stages = prob._rollout([C[None] for C in prob._blocks(x)], prob.t_opt)
     K_ref = dmc_kinematics(model, q_plain[0])
+    # the stage angles it keeps (where eq. (3) is differentiated) include the nodes'
+    np.testing.assert_array_equal(stages[0, ::4], q_plain[0])
     for got, want in zip(K, K_ref, strict=True):
         np.testing.assert_allclose(got[0], want, rtol=1e-12, atol=1e-14)
     # the arm rates it keeps from its nodes (the last one included) are eq. (3) there
@@ -230,6 +232,9 @@ def test_rollout_sensitivities_match_finite_differences(model, case):
         K_ref.Ht_bm, K_ref.Ht_br, B_t @ blocks[0], prob.inverse, z, prob.pivots
     )
     np.testing.assert_allclose(dq_plain[0], rates, rtol=1e-10, atol=1e-14)
+    # ... and each step's second stage is RK4's: φ_k + h/2 φ̇_m(t_k)
+    half = np.diff(prob.t_opt)[:, None] / 2
+    np.testing.assert_allclose(stages[0, 1::4], q_plain[0][:-1] + half * rates[:-1], atol=1e-12)
     h = 1e-6
     for k in range(0, prob.nx, 4):
         e = np.zeros(prob.nx)

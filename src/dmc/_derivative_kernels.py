@@ -351,54 +351,22 @@ def rates_jac_batch(Ht, dHt, Ht_br, U, Z, mode, piv):
 
 
 @njit(cache=True, nogil=True)
-def rollout_wheels_sens(
-    q0,
-    U,
-    Z,
-    Bst,
-    su,
-    sz,
-    h,
-    mode,
-    piv,
-    Ht_br,
-    Rpj,
-    ppj,
-    axis,
-    mass,
-    com,
-    inertia,
-    p_ee_off,
-    first_rest,
-    w,
-):
-    """RK4 of eq. (3) as :func:`dmc._kernels.rollout_wheels` for one real copy, with the
-    forward sensitivities S = dφ_m/dx of the angles to the profiles' scaled control points x.
+def stage_jacobians(
+    Ys, U, Z, lo, hi, mode, piv, Ht_br, Rpj, ppj, axis, mass, com, inertia, p_ee_off,
+    first_rest, w, Fq, Au, Nz, Htn, Jsn, dHtn, dJsn, rel, drel,
+):  # fmt: skip
+    """Eq. (3)'s derivatives at the RK4 stage angles Ys[lo:hi] of a rollout (the rows of
+    :func:`dmc._kernels.rollout_wheels`'s Ys (4N+1, 7): stage s of step k at row 4k+s), for
+    :func:`stage_sensitivities`: at each stage i < 4N, Fq[i] (7,7) = ∂φ̇_m/∂φ_m, Au[i] (7,3)
+    and Nz[i] (7,7) of :func:`rates_jac` with the stage's rates U[i] (3,), Z[i] (7,) (or Z
+    (0, 7)). At each node (rows 4k, and 4N) also :func:`kinematics_jac_batch`'s H̃_bm, J*,
+    dHt, dJs, r_h - r_g rel. and its derivative, into row k of Htn (N+1,3,7), Jsn, dHtn
+    (N+1,3,7,7), dJsn, rel (N+1,3), drel (N+1,3,7).
 
-    The right-hand side f(φ_m, t) = A(φ_m) φ̇_r(t) + N(φ_m) ζ̇(t) is linear in the rates, which
-    are linear in x (φ̇_r(t) = su B(t) C_r, ζ̇ likewise), so at every RK4 stage
-    df/dx = (∂f/∂φ_m) S + [A ⊗ su B(t), N ⊗ sz B(t)], with ∂f/∂φ_m (7 x 7) from
-    :func:`rates_jac`.
-
-    U: (4N, 3) wheel rates at the stage times; Z: (4N, 7) null-space rates or (0, 7);
-    Bst: (4N, M1) basis values at the stage times for the M1 free control points;
-    x = [C_r (M1, 3) row-major, C_z (M1, 7) row-major if Z is not empty].
-    Returns Q (N+1, 7), S (N+1, 7, nx) and, at the N+1 nodes (each step's first stage
-    evaluates them there), :func:`kinematics_jac_batch`'s H̃_bm, J*, dHt, dJs, r_h - r_g rel.
-    and its derivative.
+    The stages are independent of each other, so two threads can share the rows (lo, hi).
     """
-    N = h.shape[0]
-    M1 = Bst.shape[1]
     has_z = Z.shape[0] > 0
-    nx = M1 * 3 + (M1 * 7 if has_z else 0)
-    Q = np.zeros((N + 1, 7))
-    S = np.zeros((N + 1, 7, nx))
-    Htn = np.zeros((N + 1, 3, 7))
-    Jsn = np.zeros((N + 1, 3, 7))
-    dHtn = np.zeros((N + 1, 3, 7, 7))
-    dJsn = np.zeros((N + 1, 3, 7, 7))
-    rel = np.zeros((N + 1, 3))
-    drel = np.zeros((N + 1, 3, 7))
+    last = U.shape[0]
     Ht = np.zeros((3, 7))
     Js = np.zeros((3, 7))
     pe = np.zeros(3)
@@ -407,73 +375,79 @@ def rollout_wheels_sens(
     dJs = np.zeros((3, 7, 7))
     dpe = np.zeros((3, 7))
     drg = np.zeros((3, 7))
-    y = q0.copy()
-    Sy = np.zeros((7, nx))
-    ys = np.zeros(7)
-    Ss = np.zeros((7, nx))
-    kk = np.zeros((4, 7))
-    dk = np.zeros((4, 7, nx))
-    Fq = np.zeros((7, 7))
-    A = np.zeros((7, 3))
-    Nm = np.zeros((7, 7))
+    dq = np.zeros(7)
     empty = np.zeros(0)
     ws = jac_workspace()
-    for j in range(7):
-        Q[0, j] = q0[j]
+    for i in range(lo, hi):
+        if i % 4 == 0:  # a node: everything kept
+            n = i // 4
+            _node_jac(
+                Ys[i], Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
+                Htn[n], Jsn[n], dHtn[n], dJsn[n], rel[n], drel[n], pe, rg, dpe, drg, ws,
+            )  # fmt: skip
+            if i < last:
+                zz = Z[i] if has_z else empty
+                rates_jac(Htn[n], dHtn[n], Ht_br, U[i], zz, mode, piv, dq, Fq[i], Au[i], Nz[i])
+        else:
+            arm_state_jac(
+                Ys[i], Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
+                Ht, Js, pe, rg, dHt, dJs, dpe, drg, False, ws,
+            )  # fmt: skip
+            zz = Z[i] if has_z else empty
+            rates_jac(Ht, dHt, Ht_br, U[i], zz, mode, piv, dq, Fq[i], Au[i], Nz[i])
+
+
+@njit(cache=True, nogil=True)
+def stage_sensitivities(Fq, Au, Nz, Bst, su, sz, h, has_z):
+    """The forward sensitivities S = dφ_m/dx (N+1, 7, nx) of eq. (3)'s RK4 rollout to the
+    profiles' scaled control points x, from :func:`stage_jacobians`'s Fq, Au, Nz (4N, ...).
+
+    The right-hand side f(φ_m, t) = A(φ_m) φ̇_r(t) + N(φ_m) ζ̇(t) is linear in the rates, which
+    are linear in x (φ̇_r(t) = su B(t) C_r, ζ̇ likewise), so at every RK4 stage
+    df/dx = (∂f/∂φ_m) S + [A ⊗ su B(t), N ⊗ sz B(t)]; the stages combine as RK4's do.
+    Bst: (4N, M1) basis values at the stage times for the M1 free control points;
+    x = [C_r (M1, 3) row-major, C_z (M1, 7) row-major if ``has_z``]; h: (N,) steps [s].
+    """
+    N = h.shape[0]
+    M1 = Bst.shape[1]
+    nx = M1 * 3 + (M1 * 7 if has_z else 0)
+    S = np.zeros((N + 1, 7, nx))
+    Sy = np.zeros((7, nx))
+    Ss = np.zeros((7, nx))
+    dk = np.zeros((4, 7, nx))
     for n in range(N):
         for s in range(4):
+            idx = 4 * n + s
             if s == 0:
-                ys[:] = y
                 Ss[:, :] = Sy
             else:
                 fac = h[n] * (0.5 if s < 3 else 1.0)
                 for j in range(7):
-                    ys[j] = y[j] + fac * kk[s - 1, j]
                     for c in range(nx):
                         Ss[j, c] = Sy[j, c] + fac * dk[s - 1, j, c]
-            idx = 4 * n + s
-            zz = Z[idx] if has_z else empty
-            if s == 0:  # at the node: everything kept
-                _node_jac(
-                    ys, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
-                    Htn[n], Jsn[n], dHtn[n], dJsn[n], rel[n], drel[n], pe, rg, dpe, drg, ws,
-                )  # fmt: skip
-                rates_jac(Htn[n], dHtn[n], Ht_br, U[idx], zz, mode, piv, kk[s], Fq, A, Nm)
-            else:
-                arm_state_jac(
-                    ys, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
-                    Ht, Js, pe, rg, dHt, dJs, dpe, drg, False, ws,
-                )  # fmt: skip
-                rates_jac(Ht, dHt, Ht_br, U[idx], zz, mode, piv, kk[s], Fq, A, Nm)
             for r in range(7):
                 for c in range(nx):
                     acc = 0.0
                     for j in range(7):
-                        acc += Fq[r, j] * Ss[j, c]
+                        acc += Fq[idx, r, j] * Ss[j, c]
                     dk[s, r, c] = acc
                 for m in range(M1):
                     b = Bst[idx, m]
                     if b == 0.0:
                         continue
                     for j in range(3):
-                        dk[s, r, m * 3 + j] += A[r, j] * su * b
+                        dk[s, r, m * 3 + j] += Au[idx, r, j] * su * b
                     if has_z:
                         off = M1 * 3 + m * 7
                         for k in range(7):
-                            dk[s, r, off + k] += Nm[r, k] * sz * b
+                            dk[s, r, off + k] += Nz[idx, r, k] * sz * b
         for j in range(7):
-            y[j] += h[n] / 6.0 * (kk[0, j] + 2.0 * kk[1, j] + 2.0 * kk[2, j] + kk[3, j])
-            Q[n + 1, j] = y[j]
             for c in range(nx):
                 Sy[j, c] += (
                     h[n] / 6.0 * (dk[0, j, c] + 2.0 * dk[1, j, c] + 2.0 * dk[2, j, c] + dk[3, j, c])
                 )
                 S[n + 1, j, c] = Sy[j, c]
-    _node_jac(
-        y, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
-        Htn[N], Jsn[N], dHtn[N], dJsn[N], rel[N], drel[N], pe, rg, dpe, drg, ws,
-    )  # fmt: skip
-    return Q, S, Htn, Jsn, dHtn, dJsn, rel, drel
+    return S
 
 
 @njit(cache=True, nogil=True)

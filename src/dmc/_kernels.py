@@ -294,8 +294,10 @@ def rollout_wheels(
     step k; Z: (B, 4N, 7) or (B, 0, 0) null-space rates; h: (N,) steps [s].
     Returns Q (B, N+1, 7), :func:`arm_state` at the N+1 nodes (each step's first stage
     evaluates it there): H̃_bm (B, N+1, 3, 7), J* (B, N+1, 3, 7), r_h rel. and r_g rel.
-    (B, N+1, 3), and the arm rates φ̇_m there (B, N+1, 7): the first stage's, and at the last
-    node eq. (3) with the last stage's rates (its time is t_N).
+    (B, N+1, 3), the arm rates φ̇_m there (B, N+1, 7): the first stage's, and at the last
+    node eq. (3) with the last stage's rates (its time is t_N), and the angles at every stage
+    Ys (B, 4N+1, 7) [rad] (stage s of step k at row 4k+s, the last node at row 4N), where
+    :func:`dmc._derivative_kernels.stage_jacobians` differentiates eq. (3).
     """
     B = U.shape[0]
     N = h.shape[0]
@@ -306,6 +308,7 @@ def rollout_wheels(
     pen = np.zeros((B, N + 1, 3), dt)
     rgn = np.zeros((B, N + 1, 3), dt)
     DQn = np.zeros((B, N + 1, 7), dt)
+    Ys = np.zeros((B, 4 * N + 1, 7), dt)
     for b in range(B):
         Ht = np.zeros((3, 7), dt)
         Js = np.zeros((3, 7), dt)
@@ -327,6 +330,7 @@ def rollout_wheels(
                     fac = h[n] * (0.5 if s < 3 else 1.0)
                     for j in range(7):
                         ys[j] = y[j] + fac * kk[s - 1, j]
+                Ys[b, 4 * n + s] = ys
                 zz = Z[b, 4 * n + s] if Z.shape[1] > 0 else empty
                 if s == 0:  # at the node: kept
                     arm_state_ws(
@@ -345,10 +349,11 @@ def rollout_wheels(
             for j in range(7):
                 y[j] += h[n] / 6.0 * (kk[0, j] + 2.0 * kk[1, j] + 2.0 * kk[2, j] + kk[3, j])
                 Q[b, n + 1, j] = y[j]
+        Ys[b, 4 * N] = y
         arm_state_ws(
             y, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest, w,
             Htn[b, N], Jsn[b, N], pen[b, N], rgn[b, N], ws,
         )  # fmt: skip
         zz = Z[b, 4 * N - 1] if Z.shape[1] > 0 else empty
         arm_rates(Htn[b, N], Ht_br, U[b, 4 * N - 1], zz, mode, piv, DQn[b, N])
-    return Q, Htn, Jsn, pen, rgn, DQn
+    return Q, Htn, Jsn, pen, rgn, DQn, Ys

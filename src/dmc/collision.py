@@ -37,7 +37,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from dmc import _distance_kernels
+from dmc import _distance_kernels, _helper_thread
 from dmc.errors import ModelError
 from dmc.geometry import Primitive, box_signed_distance
 from dmc.model import EE_LINK, ROOT_LINK, ChaserModel
@@ -48,6 +48,7 @@ Array = NDArray
 TARGET_FRAME = 8  # kernel frame index of the target (0 base, 1..7 arm links)
 CHAIN_INFLATION = 0.005  # [m] how much a sphere chain may stand out of the capsule it covers
 GROUPS = ("base", "self", "target")
+SHARED_ITEMS = 1024  # items of sphere_distances from which half go to the helper thread
 
 
 @dataclass(frozen=True, eq=False)
@@ -354,16 +355,20 @@ def sphere_distances(
     tR = np.ascontiguousarray(np.broadcast_to(R_inertial_target, (M, 3, 3)), dtype=float)
     tp = np.ascontiguousarray(np.broadcast_to(p_inertial_target, (M, 3)), dtype=float)
     items = np.asarray(items, dtype=np.int64).reshape(-1, 2)
-    D, G = _distance_kernels.sphere_clearances(  # type: ignore[call-arg]  # numba's stub
-        Q,
-        np.ascontiguousarray(items[:, 0]),
-        np.ascontiguousarray(items[:, 1]),
-        tR,
-        tp,
-        np.asarray(r_g0, dtype=float),
-        *_shapes(cm, model),
-        bool(gradient),
-    )
+    fixed = (tR, tp, np.asarray(r_g0, dtype=float), *_shapes(cm, model), bool(gradient))
+
+    def part(lo: int, hi: int) -> tuple[Array, Array]:
+        return _distance_kernels.sphere_clearances(  # type: ignore[call-arg]  # numba's stub
+            Q, np.ascontiguousarray(items[lo:hi, 0]), np.ascontiguousarray(items[lo:hi, 1]),
+            *fixed,
+        )  # fmt: skip
+
+    n = len(items)
+    if n < SHARED_ITEMS:
+        D, G = part(0, n)
+    else:  # the items are independent: half of them on the helper thread
+        (D1, G1), (D2, G2) = _helper_thread.both(lambda: part(0, n // 2), lambda: part(n // 2, n))
+        D, G = np.concatenate([D1, D2]), np.vstack([G1, G2])
     return D, G if gradient else None
 
 

@@ -33,7 +33,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from dmc import _derivative_kernels, _kernels
+from dmc import _derivative_kernels, _helper_thread, _kernels
 from dmc.capture import (
     TargetMotion,
     ee_axis_and_rate,
@@ -377,7 +377,7 @@ class Problem:
             if self.case == "C1":
                 self._remember(key, (t, self.q_opt(x, t)))
             else:  # the rollout's own kinematics at its nodes are kept with it
-                q, K, dq = self._rollout([C[None] for C in self._blocks(x)], t)
+                q, K, dq, _ = self._rollout([C[None] for C in self._blocks(x)], t)
                 self._remember(("fine K", key[1]), DmcKinematics(*(a[0] for a in K)))
                 self._remember(("fine dq", key[1]), dq[0])
                 self._remember(key, (t, q[0]))
@@ -552,7 +552,7 @@ class Problem:
             )
         else:
             blocks = self.control_points(X)
-            q, K, dq = self._opt_rollout(X, blocks)
+            q, K, dq, _ = self._opt_rollout(X, blocks)
             u_out = np.einsum("nm,bmj->bnj", self._basis_at(self.t)[0], blocks[0])
             tau = model.wheel_spin_inertia * np.diff(u_out, axis=1) / s.dt
             rate = dq[:, 1:] / (model.dq_max[model.arm] * INNER)
@@ -646,7 +646,7 @@ class Problem:
 
     def _wheel_with_jacobian(self, x: Array) -> tuple[Evaluation, Array, Array]:
         """C2-C4 with exact derivatives: the RK4 rollout carries its forward sensitivities
-        S = dφ_m/dx (``_kernels.rollout_wheels_sens``); every output at sample i is a function
+        S = dφ_m/dx (:meth:`_rollout_sens`); every output at sample i is a function
         of (φ_m(t_i), x), differentiated in the angles by complex steps in the 7 angles per
         sample (as in C1) and in x directly (the rates are linear in x), then the chain rule.
         The values are those of :meth:`_outputs`. Returns the evaluation, φ_m (N, 7) and S
@@ -656,7 +656,7 @@ class Problem:
         blocks = self._blocks(x)
         # the angles, their sensitivities, and the kinematics with their angle derivatives
         # at the nodes (the samples)
-        q, S, Ht_bm, J_star, dHt, dJs, rel, drel = self._rollout_sens(blocks, t)
+        q, S, Ht_bm, J_star, dHt, dJs, rel, drel = self._rollout_sens(x, blocks)
         B_t = self._basis_at(t)[0]
         u = B_t @ blocks[0]
         z = B_t @ blocks[1] if self.case == "C4" else None
@@ -727,28 +727,47 @@ class Problem:
             self._basis_memo[key] = J.reshape(-1, self.nx)
         return self._basis_memo[key]
 
-    def _rollout_sens(self, blocks: list[Array], t: Array) -> tuple[Array, ...]:
-        """φ_m (len(t), 7) from eq. (3) by RK4 on grid t, its sensitivity (len(t), 7, nx),
-        and at the nodes H̃_bm, J* (len(t), 3, 7), their angle derivatives (len(t), 3, 7, 7),
-        r_h - r_g rel. (len(t), 3) and its derivative (len(t), 3, 7)
-        (``_derivative_kernels.rollout_wheels_sens``)."""
-        stage_t = _stage_times(t)
-        Bst = self._basis_at(stage_t)[0]
+    def _rollout_sens(self, x: Array, blocks: list[Array]) -> tuple[Array, ...]:
+        """φ_m (len(t), 7) from eq. (3) by RK4 on the optimizer grid t at the (full) x with
+        control points ``blocks``, its sensitivity (len(t), 7, nx), and at the nodes H̃_bm, J*
+        (len(t), 3, 7), their angle derivatives (len(t), 3, 7, 7), r_h - r_g rel. (len(t), 3)
+        and its derivative (len(t), 3, 7).
+
+        The rollout's angles are :meth:`_opt_rollout`'s (usually kept from the line search
+        that accepted x); eq. (3) is differentiated at its RK4 stages
+        (``_derivative_kernels.stage_jacobians``, the stages shared with the helper thread)
+        and the sensitivities are then carried through the steps (``stage_sensitivities``).
+        """
+        t = self.t_opt
+        q, _, _, Ys = self._opt_rollout(x[None, :], [C[None] for C in blocks])
+        Ys = Ys[0]
+        Bst = self._basis_at(_stage_times(t))[0]
         U = np.ascontiguousarray(Bst @ blocks[0])
-        Z = np.ascontiguousarray(Bst @ blocks[1]) if self.case == "C4" else np.zeros((0, 7))
+        has_z = self.case == "C4"
+        Z = np.ascontiguousarray(Bst @ blocks[1]) if has_z else np.zeros((0, 7))
         mode, piv = self._kernel_mode()
-        return _derivative_kernels.rollout_wheels_sens(
-            np.asarray(self.scenario.q0_arm, dtype=float),
-            U,
-            Z,
-            np.ascontiguousarray(Bst[:, 1:]),
-            SCALE["wheel"],
-            SCALE["zeta"],
-            np.diff(t),
-            mode,
-            piv,
-            *kernel_constants(self.model),
-        )
+        consts = kernel_constants(self.model)
+        n_st, n = U.shape[0], len(t)
+        Fq, Nz = np.zeros((n_st, 7, 7)), np.zeros((n_st, 7, 7))
+        Au = np.zeros((n_st, 7, 3))
+        # at the nodes: H̃_bm, J*, their angle derivatives, r_h - r_g rel. and its derivative
+        node: tuple[Array, ...] = (
+            np.zeros((n, 3, 7)), np.zeros((n, 3, 7)), np.zeros((n, 3, 7, 7)),
+            np.zeros((n, 3, 7, 7)), np.zeros((n, 3)), np.zeros((n, 3, 7)),
+        )  # fmt: skip
+
+        def rows(lo: int, hi: int) -> None:
+            _derivative_kernels.stage_jacobians(  # type: ignore[call-arg]  # numba's stub
+                Ys, U, Z, lo, hi, mode, piv, *consts, Fq, Au, Nz, *node
+            )
+
+        mid = len(Ys) // 2
+        _helper_thread.both(lambda: rows(0, mid), lambda: rows(mid, len(Ys)))
+        S = _derivative_kernels.stage_sensitivities(
+            Fq, Au, Nz, np.ascontiguousarray(Bst[:, 1:]), SCALE["wheel"], SCALE["zeta"],
+            np.diff(t), has_z,
+        )  # fmt: skip
+        return (q[0], S, *node)
 
     def _kernel_mode(self) -> tuple[int, Array]:
         """(mode, pivots) of eq. (3) in the compiled kernels: 0 pseudoinverse, 1 basic."""
@@ -756,10 +775,11 @@ class Problem:
         piv = np.asarray(self.pivots if self.pivots is not None else (0, 1, 2), dtype=np.int64)
         return mode, piv
 
-    def _rollout(self, blocks: list[Array], t: Array) -> tuple[Array, DmcKinematics, Array]:
+    def _rollout(self, blocks: list[Array], t: Array) -> tuple[Array, DmcKinematics, Array, Array]:
         """Arm angles (B, len(t), 7) from eq. (3) by RK4 on grid t, for B copies of the
-        profiles, ``dmc_kinematics`` there (each RK4 step evaluates it at its node) and the
-        arm rates φ̇_m there (B, len(t), 7), eq. (3) at the nodes."""
+        profiles, ``dmc_kinematics`` there (each RK4 step evaluates it at its node), the
+        arm rates φ̇_m there (B, len(t), 7), eq. (3) at the nodes, and the angles at every
+        RK4 stage (B, 4 len(t) - 3, 7) (``_kernels.rollout_wheels``)."""
         stage_t = _stage_times(t)
         Bst = self._basis_at(stage_t)[0]
         U = np.ascontiguousarray(np.einsum("nm,bmj->bnj", Bst, blocks[0]))
@@ -770,13 +790,15 @@ class Problem:
         mode, piv = self._kernel_mode()
         q0 = np.asarray(self.scenario.q0_arm, dtype=U.dtype)
         consts = kernel_constants(self.model)
-        Q, Ht_bm, J_star, p_ee, r_g, dQ = _kernels.rollout_wheels(
+        Q, Ht_bm, J_star, p_ee, r_g, dQ, Ys = _kernels.rollout_wheels(
             q0, U, Z, np.diff(t), mode, piv, *consts
         )
         Ht_br = np.broadcast_to(consts[0], (*Q.shape[:-1], 3, 3))
-        return Q, DmcKinematics(Ht_bm, Ht_br, J_star, p_ee, r_g), dQ
+        return Q, DmcKinematics(Ht_bm, Ht_br, J_star, p_ee, r_g), dQ, Ys
 
-    def _opt_rollout(self, X: Array, blocks: list[Array]) -> tuple[Array, DmcKinematics, Array]:
+    def _opt_rollout(
+        self, X: Array, blocks: list[Array]
+    ) -> tuple[Array, DmcKinematics, Array, Array]:
         """:meth:`_rollout` on the optimizer grid of X (B, nx) (full) with control points
         ``blocks``; for one x it is kept, so that the screening of a start and its
         evaluation (or a line search's trial and its values) share one rollout."""

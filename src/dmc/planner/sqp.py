@@ -353,13 +353,14 @@ def run_sqp(
                 # a correction of the second order is small beside its step: else the rows
                 # are not nearly linear here and it is no correction
                 if corr is not None and np.linalg.norm(corr) <= SOC_SHARE * np.linalg.norm(s):
-                    f2, c2 = values(x0_it + s + corr)
+                    s2 = s + corr
+                    x2 = x0_it + s2  # the iterate itself, to the last bit, if accepted
+                    f2, c2 = values(x2)
                     nfev += 1
                     viol2 = _violations(c2, meq)
                     dm2 = f2 + float(mu @ viol2) - merit0
                     if dm2 <= h3 / 10.0:
-                        s = s + corr
-                        x, f, c, viol = x0_it + s, f2, c2, viol2
+                        s, x, f, c, viol = s2, x2, f2, c2, viol2
                         break
             alpha = max(h3 / (2.0 * (h3 - dmerit)), ALPHA_MIN)
             h3, s = alpha * h3, alpha * s

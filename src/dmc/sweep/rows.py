@@ -13,6 +13,7 @@ import time
 from functools import lru_cache
 from typing import Any
 
+from dmc._helper_thread import serial
 from dmc.errors import DmcError, InfeasiblePlanError, InputError
 from dmc.model import ChaserModel
 from dmc.planner.chain import plan
@@ -97,9 +98,10 @@ def solve_batch(
     spec = _spec(digest, spec_json)
     model = worker_model(urdf, name)
     out, warm = [], None
-    for r in rows:
-        rec, x = solve_row(model, spec, r, warm)
-        out.append(rec)
-        if x is not None:
-            warm = x
+    with serial():  # the sweep's workers fill the cores already: no helper thread per solve
+        for r in rows:
+            rec, x = solve_row(model, spec, r, warm)
+            out.append(rec)
+            if x is not None:
+                warm = x
     return out

@@ -1,0 +1,87 @@
+"""One helper thread that shares the planner's compiled loops with the calling thread.
+
+The derivative of eq. (3)'s rollout and the clearance distances are loops over independent
+items (RK4 stages, (sample, pair) items) in numba kernels that release the GIL. On a machine
+with two or more cores, :func:`both` runs one half of such a loop on a helper thread while
+the calling thread runs the other: the same arithmetic on the same items, so the results are
+bitwise those of one thread.
+
+There is one helper for the whole process. A call that finds it busy (another thread's solve
+is using it) runs both halves itself rather than wait, and so does a thread inside
+:func:`serial`: a sweep's workers already fill every core with one solve each, and a second
+thread per solve would only contend with them.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
+from typing import TypeVar
+
+__all__ = ["both", "serial"]
+
+_A = TypeVar("_A")
+_B = TypeVar("_B")
+
+_LOCK = threading.Lock()  # held while the helper runs a half
+_STATE = threading.local()  # .serial: this thread runs everything itself
+_POOL: list[ThreadPoolExecutor] = []
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+_SHARED = _cores() >= 2
+
+
+def _helper() -> ThreadPoolExecutor:
+    if not _POOL:
+        _POOL.append(ThreadPoolExecutor(max_workers=1, thread_name_prefix="dmc-helper"))
+    return _POOL[0]
+
+
+def _after_fork() -> None:
+    """A forked child has no helper thread (only the forking thread survives a fork): it
+    starts its own, with a fresh lock (the parent's may have been held)."""
+    global _LOCK
+    _POOL.clear()
+    _LOCK = threading.Lock()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_after_fork)
+
+
+@contextmanager
+def serial() -> Iterator[None]:
+    """Within this block, the calling thread runs both halves of every :func:`both` itself."""
+    before = getattr(_STATE, "serial", False)
+    _STATE.serial = True
+    try:
+        yield
+    finally:
+        _STATE.serial = before
+
+
+def both(first: Callable[[], _A], second: Callable[[], _B]) -> tuple[_A, _B]:
+    """(first(), second()), ``second`` on the helper thread when it is free and this thread
+    may use it, else here after ``first``. Both must be thread-safe (numba kernels that write
+    only their own outputs)."""
+    if not _SHARED or getattr(_STATE, "serial", False) or not _LOCK.acquire(blocking=False):
+        return first(), second()
+    try:
+        pending = _helper().submit(second)
+        try:
+            a = first()
+        finally:
+            b = pending.result()  # wait for the helper even when ``first`` raised
+        return a, b
+    finally:
+        _LOCK.release()
