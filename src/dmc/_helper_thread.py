@@ -9,7 +9,8 @@ bitwise those of one thread.
 There is one helper for the whole process. A call that finds it busy (another thread's solve
 is using it) runs both halves itself rather than wait, and so does a thread inside
 :func:`serial`: a sweep's workers already fill every core with one solve each, and a second
-thread per solve would only contend with them.
+thread per solve would only contend with them. ``DMC_ONE_THREAD=1`` in the environment turns
+the helper off for the whole process (and the processes it starts).
 """
 
 from __future__ import annotations
@@ -38,7 +39,8 @@ def _cores() -> int:
         return os.cpu_count() or 1
 
 
-_SHARED = _cores() >= 2
+#: DMC_ONE_THREAD=1 in the environment keeps every solve of the process on its own thread
+_SHARED = _cores() >= 2 and os.environ.get("DMC_ONE_THREAD", "") != "1"
 
 
 def _helper() -> ThreadPoolExecutor:
