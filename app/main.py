@@ -21,7 +21,7 @@ from app.pool import SolverPool
 
 if TYPE_CHECKING:
     pass
-from app.session import Session
+from app.session import FPS, MAX_FPS, MIN_FPS, Session
 from app.tour import HOME_VIEW
 from dmc import PAPER_SCENARIO, ChaserModel, DmcError, InputError
 from dmc.cli import whole_number
@@ -64,7 +64,12 @@ class Dashboard:
         workers: int | None = None,
         scheduler: str | None = None,
         urdf: str | None = None,
+        fps: float = FPS,
     ) -> None:
+        if not (MIN_FPS <= fps <= MAX_FPS):  # also NaN
+            raise InputError("fps", f"{fps} is outside {MIN_FPS:g}..{MAX_FPS:g} frames per second")
+        #: playback frames per second that each tab's animation is sent at
+        self.fps = float(fps)
         _check_port(host, port)
         self.model = ChaserModel.from_urdf() if urdf is None else ChaserModel.from_urdf(urdf)
         #: the chaser every tab starts with, as the solver requests carry it (None: the package's)
@@ -171,6 +176,14 @@ def main(argv: list[str] | None = None) -> int:
         metavar="ADDRESS",
         help="run every solve and sweep on this existing Dask cluster (tcp://host:port)",
     )
+    ap.add_argument(
+        "--fps",
+        type=float,
+        default=FPS,
+        metavar="N",
+        help=f"playback frames per second (default {FPS:g}; a browser that renders without a "
+        "GPU spends most of two cores on 30: 5-10 keeps the machine free)",
+    )
     a = ap.parse_args(argv)
     if a.workers is not None and a.workers < 1:
         print(f"dmc-dashboard: error: --workers {a.workers} must be at least 1", file=sys.stderr)
@@ -179,10 +192,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"dmc-dashboard: error: --port {a.port} is outside 0..65535", file=sys.stderr)
         return 2
     try:
-        dash = Dashboard(a.host, a.port, a.workers, a.scheduler, a.urdf)
+        dash = Dashboard(a.host, a.port, a.workers, a.scheduler, a.urdf, a.fps)
     except (PortInUseError, DmcError) as exc:
         text = str(exc)
-        if isinstance(exc, InputError) and exc.field == "scheduler":
+        if isinstance(exc, InputError) and exc.field in ("scheduler", "fps"):
             text = "--" + text  # named as the option, as the other errors are
         print(f"dmc-dashboard: error: {text}", file=sys.stderr)
         return 2

@@ -48,7 +48,8 @@ if TYPE_CHECKING:
 DEBOUNCE_S = 0.25
 LIVE_PERIOD_S = 0.1  # [s] while the gizmo is dragged, a new live re-plan at most this often
 TARGET_KEYS = ("tx", "ty", "tz")
-FPS = 30.0
+FPS = 30.0  # playback frames per second, by default (Dashboard(fps=...), dmc-dashboard --fps)
+MIN_FPS, MAX_FPS = 1.0, 60.0
 
 
 def _valid(values: dict[str, float]) -> bool:
@@ -637,7 +638,7 @@ class Session:
     def _playback_loop(self) -> None:
         last = time.monotonic()
         while not self.closed:
-            time.sleep(1.0 / FPS)
+            time.sleep(1.0 / self.dash.fps)
             now = time.monotonic()
             dt, last = now - last, now
             traj = self.traj

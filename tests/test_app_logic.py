@@ -211,6 +211,16 @@ def test_dashboard_refuses_a_taken_port():
     assert f"port {port} on 127.0.0.1 is already in use" in r.stderr
 
 
+@pytest.mark.parametrize("fps", ("0", "61", "nan"))
+def test_dashboard_refuses_a_playback_rate_outside_its_range(fps, capsys):
+    """``--fps`` names itself and its range, before any port is taken or solve started."""
+    from app.main import main
+
+    assert main(["--fps", fps, "--port", "0"]) == 2
+    err = capsys.readouterr().err
+    assert f"--fps: {float(fps)} is outside 1..60 frames per second" in err
+
+
 def test_dashboard_listens_on_loopback_by_default():
     import inspect
 

@@ -33,7 +33,9 @@ REPLAY_DATA = re.compile(
 def dash():
     from app.main import Dashboard
 
-    d = Dashboard(port=0)
+    # playback at 5 frames per second: at the default 30, software WebGL spends most of the
+    # two cores on every playing tab (1.6 cores measured), and each test waits with it
+    d = Dashboard(port=0, fps=5.0)
     assert d.default_plan(timeout=90) is not None
     yield d
     d.stop()
