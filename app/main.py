@@ -55,6 +55,8 @@ class Dashboard:
         scheduler: an existing Dask scheduler's address: every tab's solves and sweeps run on
             that cluster instead (``app.dask_pool``).
         urdf: the chaser's robot description (default the package's); a tab can load another.
+        fps: playback frames per second sent to each tab (1-60; each frame is a render in the
+            browser, costly where it renders without a GPU).
     """
 
     def __init__(
@@ -78,6 +80,12 @@ class Dashboard:
             if urdf is None
             else {"urdf": Path(urdf).read_text(), "urdf_name": Path(self.model.urdf_path).name}
         )
+        self.sessions: dict[int, Session] = {}
+        self._default: dict[str, Any] | None = None
+        #: why the paper scenario has no plan for this chaser (its start-up solve's answer)
+        self.default_refusal: str | None = None
+        self._pending_default: dict[str, Any] = {}
+        self._default_ready = threading.Event()
         self.pool: SolverPool | DaskPool
         if scheduler:
             from app.dask_pool import DaskPool
@@ -85,29 +93,28 @@ class Dashboard:
             self.pool = DaskPool(scheduler)
         else:
             self.pool = SolverPool(workers or os.cpu_count() or 1)
-        self.sessions: dict[int, Session] = {}
-        self._default: dict[str, Any] | None = None
-        #: why the paper scenario has no plan for this chaser (its start-up solve's answer)
-        self.default_refusal: str | None = None
-        self._pending_default: dict[str, Any] = {}
-        self._default_ready = threading.Event()
-        self._prewarm = self.pool.channel(self._on_prewarm)
-        self._prewarm.submit("solve", PAPER_SCENARIO.to_dict(), None, self.robot)
-        self.server = viser.ViserServer(host=host, port=port, label="dmc", verbose=False)
-        if port != 0 and self.server.get_port() != port:
-            self.server.stop()
-            raise PortInUseError(f"port {port} on {host} is already in use")
-        self.server.gui.configure_theme(
-            dark_mode=True,
-            control_width="large",
-            show_share_button=False,
-            brand_color=(255, 140, 40),
-        )
-        self.server.scene.set_up_direction("+z")
-        cam = self.server.initial_camera
-        cam.position, cam.look_at = HOME_VIEW
-        self.server.on_client_connect(self._connect)
-        self.server.on_client_disconnect(self._disconnect)
+        try:
+            self._prewarm = self.pool.channel(self._on_prewarm)
+            self._prewarm.submit("solve", PAPER_SCENARIO.to_dict(), None, self.robot)
+            self.server = viser.ViserServer(host=host, port=port, label="dmc", verbose=False)
+            if port != 0 and self.server.get_port() != port:
+                raise PortInUseError(f"port {port} on {host} is already in use")
+            self.server.gui.configure_theme(
+                dark_mode=True,
+                control_width="large",
+                show_share_button=False,
+                brand_color=(255, 140, 40),
+            )
+            self.server.scene.set_up_direction("+z")
+            cam = self.server.initial_camera
+            cam.position, cam.look_at = HOME_VIEW
+            self.server.on_client_connect(self._connect)
+            self.server.on_client_disconnect(self._disconnect)
+        except BaseException:  # refused, or Ctrl-C while starting: what started goes too
+            if hasattr(self, "server"):
+                self.server.stop()
+            self.pool.close()
+            raise
 
     @property
     def url(self) -> str:
@@ -199,12 +206,15 @@ def main(argv: list[str] | None = None) -> int:
             text = "--" + text  # named as the option, as the other errors are
         print(f"dmc-dashboard: error: {text}", file=sys.stderr)
         return 2
-    ready = dash.default_plan(timeout=30.0) is not None
-    state = "solved" if ready else "solving"
-    if dash.default_refusal is not None:
-        state = f"no plan for this chaser: {dash.default_refusal}"
-    print(f"dmc dashboard: {dash.url}  (paper scenario {state}; Ctrl-C stops)", flush=True)
-    try:
+    except KeyboardInterrupt:  # while starting: the solver processes go with this one
+        print("dmc-dashboard: interrupted while starting", file=sys.stderr)
+        return 130
+    try:  # Ctrl-C from here on stops the dashboard and its solvers, and exits 0
+        ready = dash.default_plan(timeout=30.0) is not None
+        state = "solved" if ready else "solving"
+        if dash.default_refusal is not None:
+            state = f"no plan for this chaser: {dash.default_refusal}"
+        print(f"dmc dashboard: {dash.url}  (paper scenario {state}; Ctrl-C stops)", flush=True)
         while True:
             time.sleep(3600)
     except KeyboardInterrupt:

@@ -171,9 +171,15 @@ def answer(msg: Message, send: Callable[[Message], None], wanted: Callable[[], b
 
 
 def _serve(conn: Connection, latest: Any) -> None:  # runs in the child process
+    import signal
+
     from dmc import PAPER_SCENARIO, plan
     from dmc.sweep.rows import worker_model
 
+    # Ctrl-C in the dashboard's terminal reaches the whole process group: the dashboard stops
+    # its solvers itself (a "stop" message, or the pipe's end), so they do not die of it with
+    # a traceback each
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     plan(worker_model(), PAPER_SCENARIO)  # load the compiled kernels before the first request
     conn.send({"type": "ready"})
     while True:

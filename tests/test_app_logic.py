@@ -221,6 +221,34 @@ def test_dashboard_refuses_a_playback_rate_outside_its_range(fps, capsys):
     assert f"--fps: {float(fps)} is outside 1..60 frames per second" in err
 
 
+def test_ctrl_c_stops_the_dashboard_and_its_solvers_without_a_traceback():
+    """Ctrl-C in a terminal reaches the whole process group, the solver processes too: they
+    leave it to the dashboard, which stops them and exits 0."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    p = subprocess.Popen(
+        [sys.executable, "-m", "app.main", "--port", "0", "--workers", "1"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+    )  # fmt: skip
+    try:
+        assert p.stdout is not None
+        seen = []  # viser's banner, then the dashboard's line once the paper's plan is ready
+        while not (seen and seen[-1].startswith("dmc dashboard: http://")):
+            line = p.stdout.readline()
+            assert line, f"the dashboard exited before serving: {seen}"
+            seen.append(line)
+        os.killpg(p.pid, signal.SIGINT)
+        err = p.communicate(timeout=60)[1]
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    assert p.returncode == 0
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+
+
 def test_dashboard_listens_on_loopback_by_default():
     import inspect
 
