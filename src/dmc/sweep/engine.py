@@ -178,9 +178,13 @@ def run_sweep(
             n_workers = max(1, len(client.scheduler_info().get("workers", {})) or n_workers)
             client.run(warm_up, text, name)  # model and compiled kernels, once per worker
             batches = make_batches(spec, todo, batch or default_batch(len(todo), n_workers))
+            # a local cluster with fewer workers than cores: each solve may use a second one
+            helper = scheduler is None and n_workers < (os.cpu_count() or 1)
             spec_json, digest = spec.to_dict(), spec.digest
             futures = [
-                client.submit(solve_batch, spec_json, digest, b, text, name, pure=False, retries=1)
+                client.submit(
+                    solve_batch, spec_json, digest, b, text, name, helper, pure=False, retries=1
+                )
                 for b in batches
             ]
             bar = Progress(len(todo), progress)

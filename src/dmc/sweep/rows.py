@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import time
+from contextlib import nullcontext
 from functools import lru_cache
 from typing import Any
 
@@ -91,14 +92,17 @@ def solve_batch(
     rows: list[int],
     urdf: str | None = None,
     name: str = "chaser.urdf",
+    helper: bool = False,
 ) -> list[dict]:
     """Solve ``rows`` (consecutive neighbours) in order, each warm-started from the last solved
     one, for the chaser of URDF text ``urdf`` (default the package's); returns one record per
-    row."""
+    row. ``helper``: the solves may share their loops with the helper thread
+    (``dmc._helper_thread``), for a sweep whose workers leave cores free; by default each
+    solve keeps to its own thread, as when the workers fill the cores."""
     spec = _spec(digest, spec_json)
     model = worker_model(urdf, name)
     out, warm = [], None
-    with serial():  # the sweep's workers fill the cores already: no helper thread per solve
+    with nullcontext() if helper else serial():
         for r in rows:
             rec, x = solve_row(model, spec, r, warm)
             out.append(rec)
