@@ -8,6 +8,7 @@ no longer holds its id. :class:`SolveWorker` is a private process (a pool of one
 
 from __future__ import annotations
 
+import signal
 import time
 import traceback
 from collections.abc import Callable
@@ -171,8 +172,6 @@ def answer(msg: Message, send: Callable[[Message], None], wanted: Callable[[], b
 
 
 def _serve(conn: Connection, latest: Any) -> None:  # runs in the child process
-    import signal
-
     from dmc import PAPER_SCENARIO, plan
     from dmc.sweep.rows import worker_model
 

@@ -647,8 +647,9 @@ class Problem:
     def _wheel_with_jacobian(self, x: Array) -> tuple[Evaluation, Array, Array]:
         """C2-C4 with exact derivatives: the RK4 rollout carries its forward sensitivities
         S = dφ_m/dx (:meth:`_rollout_sens`); every output at sample i is a function
-        of (φ_m(t_i), x), differentiated in the angles by complex steps in the 7 angles per
-        sample (as in C1) and in x directly (the rates are linear in x), then the chain rule.
+        of (φ_m(t_i), x), differentiated in the 7 angles per sample analytically (the node
+        derivatives :meth:`_rollout_sens` returns, as C1's ``kinematics_jac_batch``) and in x
+        directly (the rates are linear in x), then the chain rule.
         The values are those of :meth:`_outputs`. Returns the evaluation, φ_m (N, 7) and S
         (N, 7, nx) on the optimizer grid."""
         s, model = self.scenario, self.model
