@@ -28,6 +28,11 @@ from dmc.sweep.spec import SweepSpec
 from dmc.sweep.store import ResultStore
 
 CONSOLIDATE_S = 30.0  # [s] RESULTS.parquet is brought up to date at least this often
+#: a task whose finished result could not be fetched (its worker died holding it) is submitted
+#: again, at most this many times (the rows' own errors are records, not exceptions)
+RESUBMITS = 2
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -181,16 +186,31 @@ def run_sweep(
             # a local cluster with fewer workers than cores: each solve may use a second one
             helper = scheduler is None and n_workers < (os.cpu_count() or 1)
             spec_json, digest = spec.to_dict(), spec.digest
-            futures = [
-                client.submit(
+
+            def submit(b: list[int]) -> Any:
+                return client.submit(
                     solve_batch, spec_json, digest, b, text, name, helper, pure=False, retries=1
                 )
-                for b in batches
-            ]
+
+            futures = [submit(b) for b in batches]
+            batch_of = {f.key: (b, 0) for f, b in zip(futures, batches, strict=True)}
             bar = Progress(len(todo), progress)
             last = time.monotonic()
-            for fut in as_completed(futures):
-                records = fut.result()
+            pending = as_completed(futures)
+            for fut in pending:
+                try:
+                    records = fut.result()
+                except Exception:
+                    # a worker killed after it finished this task takes the result with it
+                    # (seen: Dask's client then fails to fetch it); the rows are solved again
+                    b, tries = batch_of.pop(fut.key)
+                    if tries >= RESUBMITS:
+                        raise
+                    log.warning("a sweep task's result was lost; submitting its rows again")
+                    again = submit(b)
+                    batch_of[again.key] = (b, tries + 1)
+                    pending.add(again)
+                    continue
                 store.add(records)
                 ran += len(records)
                 bar.add(len(records))
