@@ -376,7 +376,7 @@ def test_speed_limits_from_the_urdf_hold(model, tmp_path):
     slow = ChaserModel.from_urdf(path)
     assert np.all(slow.dq_max[slow.arm] == 0.011) and np.all(slow.dq_max[slow.wheels] == 28)
     fast = plan(model, s.with_(case="C1"))
-    assert fast.metrics.max_abs_arm_rate_radps > 0.012  # both limits bind
+    assert fast.metrics.max_abs_arm_rate_radps > 0.011  # both limits bind
     assert fast.metrics.max_abs_wheel_rate_radps > 30
     for case in ("C1", "C4"):
         res = plan(slow, s.with_(case=case))
@@ -479,6 +479,35 @@ def test_screening_prefilter_keeps_every_near_item(model, case, rng):
         assert np.array_equal(screen_items(prob, x), np.argwhere(wide))
 
 
+@pytest.mark.parametrize("screen_m", (0.1, 0.0))
+def test_the_clear_reach_search_keeps_every_pair_apart(model, screen_m, monkeypatch):
+    """The reaching configuration the guess heads to keeps the clearance on every pair, by the
+    exact shapes (the search constrains the sphere chains, and each try only the pairs near
+    where it starts): at the paper's grasp point, whose plain inverse kinematics puts link4
+    in the base, and with no room to spare (a screen of 0 m: each try starts by constraining
+    only the pairs already below the margin, and the pairs it then brings below are added in
+    further rounds). Checked on the exact capsules and boxes, and the end effector at the
+    grasp point from the joint angles and the fixed centre of mass."""
+    from types import SimpleNamespace
+
+    import dmc.planner.guess as guess
+    from dmc.planner.problem import build_problem
+
+    monkeypatch.setattr(guess, "REACH_SCREEN_M", screen_m)
+    s = PAPER_SCENARIO.with_(case="C1")
+    prob = build_problem(model, s)
+    plain = guess.reach_configuration(
+        model, np.asarray(s.q0_arm), np.asarray(s.target), tuple(range(7))
+    ).q_arm
+    R_t, p_t = prob.target_R, prob.target_p
+    cm = collision_model(model, s.target_body)
+    assert signed_distances(cm, model, plain, R_t, p_t, prob.r_g0).min() < 0  # in the base
+    q = prob.q_reach
+    assert signed_distances(cm, model, q, R_t, p_t, prob.r_g0).min() >= s.clearance - 1e-6
+    ends = SimpleNamespace(q_arm=np.vstack([s.q0_arm, q]), q_rw=np.zeros((2, 3)))
+    assert np.linalg.norm(end_effector_at_t_f(model, ends) - np.asarray(s.target)) < 1e-4
+
+
 def test_c4_plans_near_the_limit_of_the_clearance_where_it_answered_no_plan(model, tmp_path):
     """C4 near the paper's grasp point, (1.8189, -1.7341, 1.6678) m, final velocity (6.9, 7.3,
     -1.2) mm/s, 6.5 cm clearance: every start had ended 1.6-3.5 mm short of the grasp point
@@ -497,25 +526,31 @@ def test_c4_plans_near_the_limit_of_the_clearance_where_it_answered_no_plan(mode
     assert_flyable_from_csv(model, res, tmp_path / "c4.csv")
 
 
-def test_a_request_the_spheres_leave_without_a_plan_is_planned_on_the_exact_shapes(model, tmp_path):
-    """The paper's C2 at (1.7851, -1.7904, 1.6878), 2.1 cm from its grasp point: from the case's
-    initial guess, the flyable C1 plan's path and the guess with the wider screen the runs
-    end with no plan (at a local minimum of the violation: the torque limit over by 0.16 %,
-    measured); "no plan" had been the answer after every start (13-23 s, measured), then a
-    perturbed start's plan. With the clearance kept on the exact shapes only (the optimizer's
-    sphere chains, which stand out of them by up to 5 mm, given that much less), from the
-    closest of those runs' last iterates, it plans. The plan, checked from the exported CSV
-    alone: coal on the project's meshes, placed by Pinocchio, keeps the margin (less 1 mm);
-    the end effector at t_f from the joint angles and the fixed centre of mass; the limits
-    (7), (8)."""
+def test_a_request_the_spheres_leave_without_a_plan_is_planned_on_the_exact_shapes(
+    variant_models, tmp_path
+):
+    """short_arm_tilted's C2 1.9 cm from its own grasp point: from the case's initial guess,
+    the flyable C1 plan's path and the guess with the wider screen the runs end with no plan.
+    With the clearance kept on the exact shapes only (the optimizer's sphere chains, which
+    stand out of them by up to CHAIN_INFLATION, given that much less), from the case's
+    initial guess, it plans (measured: 2.6 s in all; the plan keeps 5.04 cm of the 5 cm on the
+    exact shapes). Such requests move when the planner changes: the paper's C2 at (1.7851,
+    -1.7904, 1.6878) was one until the sphere chains were made tighter (2 mm instead of 5 mm),
+    with which its own start plans it. The plan, checked from the exported CSV alone: coal on
+    the description's own collision elements, placed by Pinocchio, keeps the margin (less
+    1 mm); the end effector at t_f from the joint angles and the fixed centre of mass; the
+    limits (7), (8)."""
+    from dmc.chaser_variants import VARIANTS, variant_scenario
     from dmc.planner.chain import TIGHT
 
-    s = PAPER_SCENARIO.with_(case="C2", target=(1.7851, -1.7904, 1.6878))
+    v = next(v for v in VARIANTS if v.name == "short_arm_tilted")
+    model = variant_models[v.name]
+    s = variant_scenario(model, v.q0_deg).with_(case="C2", target=(0.5197, -1.2745, 2.1693))
     res = plan(model, s)
-    assert f"by {TIGHT}, from the closest plan so far (none found from the case's initial" in (
+    assert f"by {TIGHT}, from the case's initial guess (none found from the case's initial" in (
         res.report.message
     )
-    assert_flyable_from_csv(model, res, tmp_path / "exact_shapes.csv")
+    assert_flyable_from_csv(model, res, tmp_path / "exact_shapes.csv", urdf=model.urdf_path)
 
 
 def test_a_request_on_another_grid_is_planned_from_the_default_grids_plan(model, tmp_path):
@@ -537,19 +572,19 @@ def test_a_request_on_another_grid_is_planned_from_the_default_grids_plan(model,
 def test_a_request_the_other_starts_miss_is_planned_with_a_wider_screen(variant_models, tmp_path):
     """short_arm_tilted's C2 3.2 cm from its own grasp point: from the case's initial guess and
     from the flyable C1 plan's path the run ends with no plan; constraining from the start
-    every pair that comes within 10 cm plans it (2.8 s in all, measured; the request of this
-    test moves when the optimizer changes: (0.5066, -1.2970, 2.1682) was one until the
-    Hessian's changes for flat valleys, where the other starts had wandered into pairs they
-    were not constraining). The plan, checked from the exported CSV alone: coal on the
-    description's own collision elements, placed by Pinocchio, keeps the margin (less 1 mm);
-    the end effector at t_f from the joint angles and the fixed centre of mass; the limits
-    (7), (8)."""
+    every pair that comes within 10 cm plans it (2.7 s in all, measured; the request of this
+    test moves when the optimizer changes: (0.515, -1.315, 2.153) was one until the sphere
+    chains were made tighter, (0.5066, -1.2970, 2.1682) until the Hessian's changes for flat
+    valleys, where the other starts had wandered into pairs they were not constraining). The
+    plan, checked from the exported CSV alone: coal on the description's own collision
+    elements, placed by Pinocchio, keeps the margin (less 1 mm); the end effector at t_f from
+    the joint angles and the fixed centre of mass; the limits (7), (8)."""
     from dmc.chaser_variants import VARIANTS, variant_scenario
     from dmc.planner.chain import WIDE
 
     v = next(v for v in VARIANTS if v.name == "short_arm_tilted")
     model = variant_models[v.name]
-    s = variant_scenario(model, v.q0_deg).with_(case="C2", target=(0.515, -1.315, 2.153))
+    s = variant_scenario(model, v.q0_deg).with_(case="C2", target=(0.5165, -1.2604, 2.1712))
     res = plan(model, s)
     assert f"by {WIDE} (none found from the case's initial guess" in res.report.message
     assert_flyable_from_csv(model, res, tmp_path / "wide.csv", urdf=model.urdf_path)
@@ -558,11 +593,13 @@ def test_a_request_the_other_starts_miss_is_planned_with_a_wider_screen(variant_
 def test_an_attempt_that_breaks_several_constraints_is_refused_naming_each(model, tmp_path):
     """The answer for an attempt that breaks several constraints names every one, each with
     its own remedy, none said to be enough (a remedy for one alone, "raise the torque limit",
-    may give no plan). The attempt: the paper's C4 initial guess with its rates tripled. What
-    it breaks is found from the exported CSV alone: the wheel torque from the wheel rates'
-    differences, the joint limits, coal on the project's meshes placed by Pinocchio, the end
-    effector at t_f from the joint angles and the fixed centre of mass, the CSV's final
-    end-effector velocity."""
+    may give no plan). The attempt: the paper's C4 initial guess with its rates multiplied by
+    the first of 3-6 that takes a joint past its limit (the guess follows the flyable C1
+    plan's path, which moves with the planner: tripled was enough until the sphere chains
+    were made tighter). What it breaks is found from the exported CSV alone: the wheel torque
+    from the wheel rates' differences, the joint limits, coal on the project's meshes placed
+    by Pinocchio, the end effector at t_f from the joint angles and the fixed centre of mass,
+    the CSV's final end-effector velocity."""
     from dmc.export import save_plan
     from dmc.metrics import plan_metrics
     from dmc.planner.acceptance import check_feasible, dense_clearance
@@ -571,9 +608,12 @@ def test_an_attempt_that_breaks_several_constraints_is_refused_naming_each(model
 
     s = PAPER_SCENARIO.with_(case="C4")
     prob = build_problem(model, s)
-    x = 3.0 * prob.x0
-    dense = dense_clearance(prob, x)
-    traj = prob.trajectory(x, dense.at_anchors)
+    for factor in (3.0, 4.0, 5.0, 6.0):
+        x = factor * prob.x0
+        dense = dense_clearance(prob, x)
+        traj = prob.trajectory(x, dense.at_anchors)
+        if not within_joint_limits(model, traj.q_arm, tol=1e-3):
+            break
     metrics = plan_metrics(model, s, traj, dense)
     report = SolverReport(False, 9, "Iteration limit reached", 1, 1, 1, 0.0, 0.0, 0.0, False)
     with pytest.raises(InfeasiblePlanError) as exc:

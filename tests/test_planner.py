@@ -355,26 +355,25 @@ def test_bad_inputs_name_the_field(model, changes, field, text):
 
 
 def test_a_detour_finds_the_plan_the_straight_route_misses(variant_models):
-    """C2 on short_arm_tilted 1.7 cm from its own grasp point: from the straight joint path
-    the run ends (locally infeasible, after its restorations) 2 cm short of the clearance
-    between link4 and the base, with the torque over its limit; before calling the request
-    infeasible, ``plan`` tries the joint path of the flyable C1 plan, which detours, and finds
-    a plan that keeps every limit. (Measured with one BLAS thread, as ``plan`` runs: C2's long
-    runs are sensitive to the last bits of their start. Such requests move when the optimizer
-    changes: short_arm_tilted's own grasp point was one until runs whose consistent QPs creep
-    restored feasibility, with which the straight start plans it; corner_mount's (3.225,
-    -0.959, 2.268) until the Hessian's changes for flat valleys, with which no start plans it;
-    long_arm's own grasp point until the line search's second-order correction let the
-    straight start plan it; the paper's chaser had one 19 cm from its grasp point until
-    feasibility restoration.)"""
+    """C2 on long_arm 1.3 cm from its own grasp point: from the straight joint path the run
+    ends with no plan; before calling the request infeasible, ``plan`` tries the joint path of
+    the flyable C1 plan, which detours, and finds a plan that keeps every limit. (Measured
+    with one BLAS thread, as ``plan`` runs: C2's long runs are sensitive to the last bits of
+    their start. Such requests move when the optimizer changes: short_arm_tilted's (0.5187,
+    -1.3009, 2.1588) was one until the sphere chains were made tighter, with which the
+    straight start plans it; short_arm_tilted's own grasp point until runs whose consistent
+    QPs creep restored feasibility; corner_mount's (3.225, -0.959, 2.268) until the Hessian's
+    changes for flat valleys, with which no start plans it; long_arm's own grasp point until
+    the line search's second-order correction let the straight start plan it; the paper's
+    chaser had one 19 cm from its grasp point until feasibility restoration.)"""
     from dmc import InfeasiblePlanError
     from dmc.chaser_variants import VARIANTS, variant_scenario
     from dmc.planner.problem import build_problem
     from dmc.planner.solve import one_blas_thread, solve
 
-    v = next(v for v in VARIANTS if v.name == "short_arm_tilted")
+    v = next(v for v in VARIANTS if v.name == "long_arm")
     model = variant_models[v.name]
-    s = variant_scenario(model, v.q0_deg).with_(case="C2", target=(0.5187, -1.3009, 2.1588))
+    s = variant_scenario(model, v.q0_deg).with_(case="C2", target=(-1.5227, -2.9386, 2.7423))
     with pytest.raises(InfeasiblePlanError):
         one_blas_thread(lambda: solve(build_problem(model, s, start="straight")))()
     res = plan(model, s)

@@ -46,7 +46,7 @@ from dmc.target import GRASPING_LINKS, TargetBody
 
 Array = NDArray
 TARGET_FRAME = 8  # kernel frame index of the target (0 base, 1..7 arm links)
-CHAIN_INFLATION = 0.005  # [m] how much a sphere chain may stand out of the capsule it covers
+CHAIN_INFLATION = 0.002  # [m] how much a sphere chain may stand out of the capsule it covers
 GROUPS = ("base", "self", "target")
 SHARED_ITEMS = 1024  # items of sphere_distances from which half go to the helper thread
 

@@ -25,6 +25,11 @@ LIMIT_MARGIN = np.radians(1.0)  # [rad] IK stays this far inside the joint limit
 AXIS_WEIGHT = 0.3  # [m/rad] an axis error of 1 rad counts like 0.3 m of position error
 AXIS_TOL = np.radians(0.05)  # [rad] IK residual of the approach axis accepted as aligned
 SPARE_ITERATIONS = 15  # SLSQP iterations a clear reach with room to spare may take
+#: [m] a clear-reach try constrains the pairs whose distance is below its margin + this where
+#: it starts (the others are checked after it, and a pair that broke the margin is added to
+#: a further round from there, up to SCREEN_ROUNDS in all)
+REACH_SCREEN_M = 0.1
+SCREEN_ROUNDS = 3
 
 
 def approach_axis(model: ChaserModel, q_arm: NDArray) -> tuple[NDArray, NDArray]:
@@ -271,7 +276,7 @@ def clear_reach_configuration(
     q0_arm: NDArray,
     target: NDArray,
     joints: tuple[int, ...],
-    distances: Callable[[NDArray], tuple[NDArray, NDArray]],
+    distances: Callable[[NDArray, NDArray | None], tuple[NDArray, NDArray]],
     margins: tuple[float, ...],
     starts: int = 8,
     axis: NDArray | None = None,
@@ -279,16 +284,18 @@ def clear_reach_configuration(
 ) -> Reach | None:
     """A reaching configuration whose bodies keep a margin [m] apart, nearest to q0.
 
-    ``distances(q)`` maps arm angles (7,) to signed distances (P,) and their gradients (P, 7).
+    ``distances(q, pairs)`` maps arm angles (7,) to the signed distances (P,) of the pairs
+    ``pairs`` (P,) (int indices; None: every pair) and their gradients (P, 7).
     Minimises |q - q0|² over the moving ``joints`` subject to eq. (5) at the DMC end-effector
-    position, distances >= margin and the joint limits (SLSQP, exact gradients). Tries each
-    margin in turn (largest first), starting from the plain inverse kinematics and then from a
-    fixed set of spread-out starts (the reaching configurations of three joints are isolated:
-    elbow up or down) at the smallest margin; returns the first configuration that satisfies
-    everything, or ``None``. With ``axis`` (3,) the gripper's approach axis must also point
-    along it (two more equalities, and a · axis >= 0). ``admissible(q)``: three joints only,
-    a further test a configuration must pass (C3: on the start's side of the basic solution's
-    singular configurations).
+    position, distances >= margin and the joint limits (SLSQP, exact gradients; each try
+    constrains the pairs within REACH_SCREEN_M of its margin where it starts, and checks
+    every pair where it ends). Tries each margin in turn (largest first), starting from the
+    plain inverse kinematics and then from a fixed set of spread-out starts (the reaching
+    configurations of three joints are isolated: elbow up or down) at the smallest margin;
+    returns the first configuration that satisfies everything, or ``None``. With ``axis``
+    (3,) the gripper's approach axis must also point along it (two more equalities, and
+    a · axis >= 0). ``admissible(q)``: three joints only, a further test a configuration must
+    pass (C3: on the start's side of the basic solution's singular configurations).
     """
     q0_arm = np.asarray(q0_arm, dtype=float)
     target = np.asarray(target, dtype=float)
@@ -318,7 +325,7 @@ def clear_reach_configuration(
         for q in isolated_reaches(model, q0_arm, target, joints, starts, admissible):
             if axis is not None and axis_error(model, q, axis) >= AXIS_TOL:
                 continue
-            if distances(q)[0].min() >= margins[-1]:
+            if distances(q, None)[0].min() >= margins[-1]:
                 d = float(np.sum((q[idx] - z_ref) ** 2))
                 if best is None or d < best[0]:
                     best = (d, q)
@@ -326,23 +333,18 @@ def clear_reach_configuration(
             return None
         r = pos_res(best[1][idx])
         return Reach(best[1], float(np.linalg.norm(r)), r + target)
-    first = reach_configuration(model, q0_arm, target, joints, axis).q_arm[idx]
-    rng = np.random.default_rng(0)  # fixed: the same request gives the same guess
-    candidates = [first, *(rng.uniform(lo, hi) for _ in range(starts))]
-    tries = [(mg, first) for mg in margins] + [(margins[-1], z0) for z0 in candidates[1:]]
-    for margin, z0 in tries:
-        cons = [
-            {
-                "type": "eq",
-                "fun": res,
-                "jac": jac,
-            },
-            {
-                "type": "ineq",
-                "fun": lambda z, mg=margin: distances(full(z))[0] - mg,
-                "jac": lambda z: distances(full(z))[1][:, idx],
-            },
-        ]
+
+    def attempt(z0: NDArray, pairs: NDArray, margin: float, maxiter: int) -> NDArray:
+        # SLSQP from z0, the distances of ``pairs`` kept >= margin: its last iterate
+        cons: list[dict] = [{"type": "eq", "fun": res, "jac": jac}]
+        if len(pairs):
+            cons.append(
+                {
+                    "type": "ineq",
+                    "fun": lambda z: distances(full(z), pairs)[0] - margin,
+                    "jac": lambda z: distances(full(z), pairs)[1][:, idx],
+                }
+            )
         if axis is not None:  # the gripper points at the fixture, not away from it
             cons.append(
                 {
@@ -353,17 +355,33 @@ def clear_reach_configuration(
             )
         sol = minimize(
             lambda z: float(np.sum((z - z_ref) ** 2)),
-            np.clip(z0, lo, hi),
+            z0,
             jac=lambda z: 2 * (z - z_ref),
             method="SLSQP",
             bounds=list(zip(lo, hi, strict=True)),
             constraints=cons,
-            # the room to spare is often not there: a short try, then the margin itself
-            options={"maxiter": 60 if margin == margins[-1] else SPARE_ITERATIONS, "ftol": 1e-12},
+            options={"maxiter": maxiter, "ftol": 1e-12},
         )
-        z = np.clip(sol.x, lo, hi)
+        return np.clip(sol.x, lo, hi)
+
+    first = reach_configuration(model, q0_arm, target, joints, axis).q_arm[idx]
+    rng = np.random.default_rng(0)  # fixed: the same request gives the same guess
+    candidates = [first, *(rng.uniform(lo, hi) for _ in range(starts))]
+    tries = [(mg, first) for mg in margins] + [(margins[-1], z0) for z0 in candidates[1:]]
+    for margin, z0 in tries:
+        # the room to spare is often not there: a short try, then the margin itself
+        maxiter = 60 if margin == margins[-1] else SPARE_ITERATIONS
+        z = np.clip(z0, lo, hi)
+        D = distances(full(z), None)[0]
+        near = D < margin + max(REACH_SCREEN_M, 0.0)
+        for _ in range(SCREEN_ROUNDS):
+            z = attempt(z, np.flatnonzero(near), margin, maxiter)
+            D = distances(full(z), None)[0]
+            if D.min() >= margin - 1e-6 or D[near].min(initial=np.inf) < margin - 1e-6:
+                break  # clear, or the screened pairs themselves broke it: no further round
+            near |= D < margin + max(REACH_SCREEN_M, 0.0)  # with the pairs that broke it
         r = pos_res(z)
-        if reached(z) and distances(full(z))[0].min() >= margin - 1e-6:
+        if reached(z) and D.min() >= margin - 1e-6:
             return Reach(full(z), float(np.linalg.norm(r)), r + target)
     return None
 

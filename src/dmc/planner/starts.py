@@ -49,13 +49,14 @@ def clear_reach(prob: Problem) -> None:
         [np.zeros(prob.chains.n_pairs, np.int64), np.arange(prob.chains.n_pairs)]
     )
 
-    last: dict[bytes, tuple[Array, Array]] = {}
+    last: dict[tuple[bytes, bytes], tuple[Array, Array]] = {}
 
-    def at(q: Array) -> tuple[Array, Array]:
+    def at(q: Array, pairs: Array | None) -> tuple[Array, Array]:
         # SLSQP asks for the values and then the Jacobian at the same q: computed once
-        key = np.asarray(q, dtype=float).tobytes()
+        items = all_pairs if pairs is None else all_pairs[pairs]
+        key = (np.asarray(q, dtype=float).tobytes(), items.tobytes())
         if key not in last:
-            D, G = sphere_distances(chains, model, q[None], all_pairs, R_t, p_t, r_g0)
+            D, G = sphere_distances(chains, model, q[None], items, R_t, p_t, r_g0)
             assert G is not None  # asked for
             last.clear()
             last[key] = (D, G)
@@ -105,8 +106,9 @@ def check_reach_side(prob: Problem) -> None:
     s, joints = prob.scenario, prob.pivots
     assert joints is not None
 
-    def no_distances(q: Array) -> tuple[Array, Array]:
-        return np.full(1, np.inf), np.zeros((1, 7))
+    def no_distances(q: Array, pairs: Array | None) -> tuple[Array, Array]:
+        n = 1 if pairs is None else len(pairs)
+        return np.full(n, np.inf), np.zeros((n, 7))
 
     other = clear_reach_configuration(
         prob.model, np.asarray(s.q0_arm, dtype=float), np.asarray(s.target), joints,
