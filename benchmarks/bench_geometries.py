@@ -12,11 +12,14 @@ reach: the first, 0.7 m from the start, in 32 fixed directions, that C3 plans. W
 ``--warm-moves N``, also C1 and C2 warm re-solves after N moves (drawn with ``--seed``) from
 the cold plan at each chaser's own grasp point. With ``--blind``, all of it without the
 collision constraints (the paper's problem: the same grasp points, chosen as those C1 plans
-with the clearance kept).
+with the clearance kept). With ``--random N``, also N chasers drawn by
+``dmc.chaser_variants.random_variant`` (``--random-seed``), each from a start it is clear at,
+on a grasp point 0.7 m away that its C1 plans (``--only-random``: those alone).
 
     python benchmarks/bench_geometries.py [--repeats 3] [--cases C1 C2 C3 C4] [--nearby 0]
                                           [--seed 1] [--c3-targets] [--warm-moves 0]
-                                          [--blind]
+                                          [--blind] [--random 0] [--random-seed 7]
+                                          [--only-random]
 """
 
 from __future__ import annotations
@@ -29,12 +32,21 @@ import time
 from collections import Counter
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from dmc import PAPER_SCENARIO, ChaserModel, DmcError, plan
-from dmc.chaser_variants import MORE_DIRECTIONS, VARIANTS, variant_scenario, write_variants
+from dmc.chaser_variants import (
+    MORE_DIRECTIONS,
+    VARIANTS,
+    clear_start,
+    random_variant,
+    variant_scenario,
+    variant_urdf,
+    write_variants,
+)
 
 
 def _median(xs: list[float]) -> str:
@@ -50,15 +62,21 @@ def main() -> None:
     ap.add_argument("--c3-targets", action="store_true", help="C3 at grasp points it reaches")
     ap.add_argument("--warm-moves", type=int, default=0, help="C1/C2 warm re-solves, N moves")
     ap.add_argument("--blind", action="store_true", help="without the collision constraints")
+    ap.add_argument("--random", type=int, default=0, help="N more chasers, generated")
+    ap.add_argument("--random-seed", type=int, default=7, help="the generated chasers' draw")
+    ap.add_argument("--only-random", action="store_true", help="the generated chasers alone")
     a = ap.parse_args()
     folder = tempfile.mkdtemp(prefix="dmc-variants-")
     robots = [("package (paper scenario)", ChaserModel.from_urdf(), PAPER_SCENARIO)]
     for v, path in zip(VARIANTS, write_variants(folder), strict=True):
         m = ChaserModel.from_urdf(path)
         robots.append((v.name, m, variant_scenario(m, v.q0_deg)))
+    if a.random:
+        generated = _generated(folder, a.random, a.random_seed)
+        robots = generated if a.only_random else robots + generated
     if a.blind:
         robots = [(name, m, s.with_(avoid_collisions=False)) for name, m, s in robots]
-    plan(robots[0][1], PAPER_SCENARIO)  # load the compiled kernels once
+    plan(ChaserModel.from_urdf(), PAPER_SCENARIO)  # load the compiled kernels once
     rng = np.random.default_rng(0)
     print(
         "cold / warm medians [s] (iterations); '-': no feasible plan (reason below)"
@@ -212,6 +230,33 @@ class _Timed(NamedTuple):
     error: DmcError | None
     seconds: float
     iterations: int  # of every optimizer run of every start
+
+
+def _generated(folder: str, n: int, seed: int) -> list[tuple[str, Any, Any]]:
+    """N chasers drawn by ``random_variant`` (seed ``seed``), each with a start its bodies
+    are clear at and a grasp point its C1 plans (``clear_start``); the draws that have none
+    are skipped, and said so."""
+    rng = np.random.default_rng(seed)
+    out: list[tuple[str, Any, Any]] = []
+    for k in range(n):
+        v = random_variant(rng, f"random{seed}_{k}")
+        path = Path(folder) / f"{v.name}.urdf"
+        path.write_text(variant_urdf(v))
+        m = ChaserModel.from_urdf(path)
+        found = clear_start(m, v, rng)
+        if found is None:
+            print(f"{v.name}: no clear start with a grasp point C1 plans (skipped)", flush=True)
+            continue
+        q0, s = found
+        axes = ", ".join(f"{j[-1]}: {ax}" for j, ax in v.axes.items())
+        print(
+            f"{v.name}: mount {np.round(v.mount_xyz[:2], 2).tolist()} m, yaw "
+            f"{np.degrees(v.mount_rpy[2]):.0f} deg, tilt {np.degrees(v.mount_rpy[0]):.0f} deg, "
+            f"links x{list(v.scale)}, axes {{{axes}}}, q0 {list(q0)} deg",
+            flush=True,
+        )
+        out.append((v.name, m, s))
+    return out
 
 
 def _timed_plan(model, scenario, warm_start=None) -> _Timed:

@@ -513,8 +513,9 @@ def test_c4_plans_near_the_limit_of_the_clearance_where_it_answered_no_plan(mode
     -1.2) mm/s, 6.5 cm clearance: every start had ended 1.6-3.5 mm short of the grasp point
     with link6 near the target, and the answer was "no plan" (22.8 s; C1 likewise, 14.5 s),
     though with 6.4 cm C1 plans a motion that keeps 6.83 cm on the exact shapes: the
-    optimizer's sphere chains ask up to 5 mm more than the shapes need. With the clearance
-    kept on the exact shapes only, C4 plans; checked from the CSV with coal on the meshes."""
+    optimizer's sphere chains ask up to CHAIN_INFLATION more than the shapes need. With the
+    clearance kept on the exact shapes only, C4 plans; checked from the CSV with coal on the
+    meshes."""
     from dmc.planner.chain import TIGHT
 
     s = PAPER_SCENARIO.with_(

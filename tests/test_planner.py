@@ -764,3 +764,43 @@ def test_a_variant_scenario_for_a_case_is_one_that_case_plans(variant_models):
         variant_scenario(
             variant_models["long_arm"], v["long_arm"].q0_deg, case="C3", directions=MORE_DIRECTIONS
         )
+
+
+def test_a_generated_chaser_follows_the_contract_and_plans_from_its_clear_start():
+    """``random_variant`` draws a chaser unlike the package's (what ``bench_geometries.py
+    --random`` benchmarks): its description follows the contract (read by ``ChaserModel``), its
+    arm is mounted where the draw says, and ``clear_start`` gives a start whose exact shapes
+    keep the clearance and a grasp point 0.7 m away that C1 plans. The plan: the end effector
+    at t_f from the joint angles and the fixed centre of mass, and the centre of mass of every
+    link, placed by the plan's base positions, still."""
+    from dmc import ChaserModel
+    from dmc.chaser_variants import clear_start, random_variant, variant_urdf
+    from dmc.collision import collision_model, signed_distances
+    from dmc.planner.guess import dmc_position
+    from dmc.target import target_pose
+
+    rng = np.random.default_rng(3)
+    v = random_variant(rng, "generated")
+    assert -0.5 <= v.mount_xyz[0] <= 0.6 and -0.6 <= v.mount_xyz[1] <= 0.4
+    assert all(0.7 <= k <= 1.3 for k in v.scale) and len(v.axes) == 2
+    m = ChaserModel.from_urdf_text(variant_urdf(v), "generated.urdf")
+    j1 = m.joint_names.index("arm_joint1")
+    np.testing.assert_allclose(m.p_parent_joint[j1], v.mount_xyz, atol=1e-12)
+    found = clear_start(m, v, rng, tries=3)
+    assert found is not None
+    q0_deg, s = found
+    q0 = np.radians(q0_deg)
+    np.testing.assert_allclose(s.q0_arm, q0)
+    assert np.linalg.norm(np.asarray(s.target) - dmc_position(m, q0, q0)) == pytest.approx(
+        0.7, abs=1e-3
+    )
+    R_t, p_t = target_pose(np.asarray(s.target))
+    r_g0 = dmc_kinematics(m, q0).r_g_rel
+    cm = collision_model(m, s.target_body)
+    assert signed_distances(cm, m, q0, R_t, p_t, r_g0).min() >= s.clearance
+    res = plan(m, s)
+    p_ee = end_effector_at_t_f(m, res.trajectory)
+    assert np.linalg.norm(p_ee - np.asarray(s.target)) < 1e-3
+    traj = res.trajectory
+    com = center_of_mass(m, link_poses(m, np.hstack([traj.q_arm, traj.q_rw]), None, traj.base_pos))
+    assert np.abs(com - com[0]).max() < 1e-9

@@ -127,6 +127,40 @@ def write_variants(folder: str | Path) -> list[Path]:
     return out
 
 
+def random_variant(rng: np.random.Generator, name: str) -> Variant:
+    """A chaser unlike the package's, drawn from ``rng``: arm_joint1's origin anywhere in
+    x -0.5..0.6 m, y -0.6..0.4 m on the base's top, yawed -120..40 deg and tilted by up to
+    10 deg; each arm link 0.7-1.3 times as long; two joints turning about one of the base's
+    axes instead of their own. Its start ``q0_deg`` is the default one; see
+    :func:`clear_start` for one its bodies are clear at."""
+    mount = (float(rng.uniform(-0.5, 0.6)), float(rng.uniform(-0.6, 0.4)), 1.3415)
+    rpy = (math.radians(rng.uniform(-10, 10)), 0.0, math.radians(rng.uniform(-120, 40)))
+    scale = tuple(float(x) for x in np.round(rng.uniform(0.7, 1.3, 7), 2))
+    base_axes = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+    axes = {f"arm_joint{j + 1}": base_axes[rng.integers(3)] for j in rng.choice(7, 2, False)}
+    return Variant(name, mount, (float(rpy[0]), 0.0, float(rpy[2])), scale, axes)
+
+
+def clear_start(
+    model: ChaserModel, v: Variant, rng: np.random.Generator, tries: int = 25, case: str = "C1"
+):
+    """``(q0_deg, scenario)``: a start for chaser ``model`` (of variant ``v``) and its
+    :func:`variant_scenario`, trying the variant's own start and then ``tries`` - 1 others
+    drawn around it (normal, 40 deg, 5 deg inside the joint limits); None if none has a grasp
+    point ``case`` plans (its bodies too near at the start, or no grasp point planned)."""
+    lo = np.degrees(model.q_lower[model.arm]) + 5.0
+    hi = np.degrees(model.q_upper[model.arm]) - 5.0
+    for k in range(tries):
+        q0 = np.asarray(v.q0_deg, dtype=float)
+        if k:
+            q0 = np.round(np.clip(q0 + rng.normal(0.0, 40.0, 7), lo, hi))
+        try:
+            return tuple(float(a) for a in q0), variant_scenario(model, q0, case=case)
+        except DmcError:
+            continue
+    return None
+
+
 #: directions tried, in order, for a variant's grasp point (from its end effector's start)
 _DIRECTIONS = tuple(
     np.array(d) / np.linalg.norm(d)
