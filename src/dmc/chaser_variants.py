@@ -16,11 +16,15 @@ import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from dmc.errors import DmcError
 from dmc.model import DEFAULT_URDF, ChaserModel
+
+if TYPE_CHECKING:
+    from dmc.planner.scenario import Scenario
 
 ARM_LINKS = tuple(f"link{k}" for k in range(1, 8))
 
@@ -138,12 +142,12 @@ def random_variant(rng: np.random.Generator, name: str) -> Variant:
     scale = tuple(float(x) for x in np.round(rng.uniform(0.7, 1.3, 7), 2))
     base_axes = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
     axes = {f"arm_joint{j + 1}": base_axes[rng.integers(3)] for j in rng.choice(7, 2, False)}
-    return Variant(name, mount, (float(rpy[0]), 0.0, float(rpy[2])), scale, axes)
+    return Variant(name, mount, rpy, scale, axes)
 
 
 def clear_start(
     model: ChaserModel, v: Variant, rng: np.random.Generator, tries: int = 25, case: str = "C1"
-):
+) -> tuple[tuple[float, ...], Scenario] | None:
     """``(q0_deg, scenario)``: a start for chaser ``model`` (of variant ``v``) and its
     :func:`variant_scenario`, trying the variant's own start and then ``tries`` - 1 others
     drawn around it (normal, 40 deg, 5 deg inside the joint limits); None if none has a grasp

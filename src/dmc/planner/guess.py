@@ -373,13 +373,13 @@ def clear_reach_configuration(
         maxiter = 60 if margin == margins[-1] else SPARE_ITERATIONS
         z = np.clip(z0, lo, hi)
         D = distances(full(z), None)[0]
-        near = D < margin + max(REACH_SCREEN_M, 0.0)
+        near = D < margin + REACH_SCREEN_M
         for _ in range(SCREEN_ROUNDS):
             z = attempt(z, np.flatnonzero(near), margin, maxiter)
             D = distances(full(z), None)[0]
             if D.min() >= margin - 1e-6 or D[near].min(initial=np.inf) < margin - 1e-6:
                 break  # clear, or the screened pairs themselves broke it: no further round
-            near |= D < margin + max(REACH_SCREEN_M, 0.0)  # with the pairs that broke it
+            near |= D < margin + REACH_SCREEN_M  # with the pairs that broke it
         r = pos_res(z)
         if reached(z) and D.min() >= margin - 1e-6:
             return Reach(full(z), float(np.linalg.norm(r)), r + target)
