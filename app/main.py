@@ -12,6 +12,7 @@ import socket
 import sys
 import threading
 import time
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -25,6 +26,12 @@ from app.session import FPS, MAX_FPS, MIN_FPS, Session
 from app.tour import HOME_VIEW
 from dmc import PAPER_SCENARIO, ChaserModel, DmcError, InputError
 from dmc.cli import whole_number
+
+# a tab that closes while its playback thread draws a frame: viser drops the update (nothing to
+# deliver it to) and says so; that is how a closed tab should end, not news for the terminal
+warnings.filterwarnings(
+    "ignore", message="Queued a GuiUpdateMessage on a closed connection", category=UserWarning
+)
 
 
 class PortInUseError(RuntimeError):
