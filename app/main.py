@@ -14,14 +14,11 @@ import threading
 import time
 import warnings
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import viser
 
 from app.pool import SolverPool
-
-if TYPE_CHECKING:
-    pass
 from app.session import FPS, MAX_FPS, MIN_FPS, Session
 from app.tour import HOME_VIEW
 from dmc import PAPER_SCENARIO, ChaserModel, DmcError, InputError

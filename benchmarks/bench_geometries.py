@@ -32,7 +32,6 @@ import time
 from collections import Counter
 from collections.abc import Iterator
 from contextlib import contextmanager
-from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -44,7 +43,6 @@ from dmc.chaser_variants import (
     clear_start,
     random_variant,
     variant_scenario,
-    variant_urdf,
     write_variants,
 )
 
@@ -240,9 +238,7 @@ def _generated(folder: str, n: int, seed: int) -> list[tuple[str, Any, Any]]:
     out: list[tuple[str, Any, Any]] = []
     for k in range(n):
         v = random_variant(rng, f"random{seed}_{k}")
-        path = Path(folder) / f"{v.name}.urdf"
-        path.write_text(variant_urdf(v))
-        m = ChaserModel.from_urdf(path)
+        m = ChaserModel.from_urdf(write_variants(folder, (v,))[0])
         found = clear_start(m, v, rng)
         if found is None:
             print(f"{v.name}: no clear start with a grasp point C1 plans (skipped)", flush=True)

@@ -119,12 +119,13 @@ def variant_urdf(v: Variant, template: str | Path = DEFAULT_URDF) -> str:
     return '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode")
 
 
-def write_variants(folder: str | Path) -> list[Path]:
-    """Write every :data:`VARIANTS` description into ``folder``; returns the paths."""
+def write_variants(folder: str | Path, variants: tuple[Variant, ...] = VARIANTS) -> list[Path]:
+    """Write the descriptions of ``variants`` (default every one of :data:`VARIANTS`) into
+    ``folder``, each as ``NAME.urdf``; returns the paths."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     out = []
-    for v in VARIANTS:
+    for v in variants:
         p = folder / f"{v.name}.urdf"
         p.write_text(variant_urdf(v))
         out.append(p)

@@ -49,13 +49,13 @@ def clear_reach(prob: Problem) -> None:
         [np.zeros(prob.chains.n_pairs, np.int64), np.arange(prob.chains.n_pairs)]
     )
 
-    last: dict[tuple[bytes, bytes], tuple[Array, Array]] = {}
+    last: dict[tuple[bytes, bytes | None], tuple[Array, Array]] = {}
 
     def at(q: Array, pairs: Array | None) -> tuple[Array, Array]:
         # SLSQP asks for the values and then the Jacobian at the same q: computed once
-        items = all_pairs if pairs is None else all_pairs[pairs]
-        key = (np.asarray(q, dtype=float).tobytes(), items.tobytes())
+        key = (np.asarray(q, dtype=float).tobytes(), None if pairs is None else pairs.tobytes())
         if key not in last:
+            items = all_pairs if pairs is None else all_pairs[pairs]
             D, G = sphere_distances(chains, model, q[None], items, R_t, p_t, r_g0)
             assert G is not None  # asked for
             last.clear()
