@@ -41,6 +41,7 @@ from dmc.capture import (
     target_motion,
 )
 from dmc.collision import (
+    CHAIN_INFLATION,
     CollisionModel,
     collision_model,
     signed_distances,
@@ -148,7 +149,11 @@ class Problem:
         active_items: (I, 2) the (optimizer sample, chain pair) combinations constrained (the
             rest were screened out as far away; the solve adds any that come close).
         clearance_pad: [m] added to the clearance at the samples, so that the motion between
-            samples keeps it too (raised by the solve if the dense check finds a dip).
+            samples keeps it too (raised by the solve if the dense check finds a dip; lowered
+            by CHAIN_INFLATION when only the exact shapes keep the clearance at the grasp
+            point: ``tight_reach``).
+        tight_reach: whether the reaching configuration keeps the clearance on the exact
+            shapes only, not on the sphere chains (``dmc.planner.starts.clear_reach``).
         frozen: C1 only: arm joints held still (their rate profiles are bounded to 0).
         limit_rows: which joint-limit and speed rows SLSQP sees (None: all); the others are
             far from their limits along the motion (``screen_limits``) and checked after.
@@ -177,6 +182,7 @@ class Problem:
     motion: TargetMotion
     active_items: Array = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
     clearance_pad: float = CLEARANCE_PAD
+    tight_reach: bool = False
     frozen: tuple[int, ...] = ()
     limit_rows: Array | None = None
     eq_bias: Array | None = None
@@ -885,6 +891,7 @@ def build_problem(
     start: str = "auto",
     opt_steps: int | None = None,
     screen_m: float = SCREEN_M,
+    tight_reach: bool = False,
 ) -> Problem:
     """Validate the scenario, check the target is reachable, and set up the problem.
 
@@ -902,6 +909,8 @@ def build_problem(
             interval, at most MAX_OPT_STEPS; the solve asks for more when they were too few).
         screen_m: [m] the clearance is constrained for the (sample, pair) items that come
             within this of it along the start's motion (``Problem.screen_m``).
+        tight_reach: with ``reach_hint``: the hint keeps the clearance on the exact shapes
+            only (``Problem.tight_reach`` of the problem it came from), so this one does too.
     Raises:
         InputError: a field of the scenario is invalid.
         InfeasiblePlanError: the target is out of reach (constraint "reach"), or the grasp point
@@ -968,6 +977,9 @@ def build_problem(
         check_start_clearance(prob)
         if reach_hint is not None:
             prob.q_reach = np.asarray(reach_hint, dtype=float)
+            if tight_reach:
+                prob.clearance_pad -= CHAIN_INFLATION
+                prob.tight_reach = True
         elif not warm:
             clear_reach(prob)
     if prob.pivots is not None and not warm and reach_hint is None:

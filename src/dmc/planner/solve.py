@@ -297,8 +297,9 @@ def solve(
                 f"{err:.2g} rad)"
             )
             grid: dict[str, Any] = dict(
-                reach_hint=prob.q_reach, opt_steps=finer, screen_m=prob.screen_m
-            )
+                reach_hint=prob.q_reach, opt_steps=finer, screen_m=prob.screen_m,
+                tight_reach=prob.tight_reach,
+            )  # fmt: skip
             again = build_problem(prob.model, prob.scenario, x, **grid)
             hessian = exc.hessian  # the variables are the same
             if _sampled_violation(again.evaluate(x)) > UNCONVERGED:

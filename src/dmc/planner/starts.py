@@ -12,12 +12,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dmc.capture import FIXTURE_APPROACH_AXIS
-from dmc.collision import sphere_distances
+from dmc.collision import CHAIN_INFLATION, sphere_distances
 from dmc.dmc_maps import wheel_rates_from_arm
 from dmc.errors import InfeasiblePlanError
 from dmc.momentum import dmc_kinematics
 from dmc.planner.acceptance import CLEARANCE_TOL
 from dmc.planner.guess import (
+    Reach,
     clear_reach_configuration,
     isolated_reaches,
     smooth_step,
@@ -40,7 +41,13 @@ CORRIDOR_BACK_M = 0.25
 
 def clear_reach(prob: Problem) -> None:
     """Replace the guess's reaching configuration by one that keeps the clearance (with some
-    room to spare if it can), when there is one."""
+    room to spare if it can), when there is one. The search runs on the optimizer's sphere
+    chains, which stand out of the capsules they cover by up to CHAIN_INFLATION: where none
+    keeps the clearance on them, it searches again with that much less, and if it finds a
+    configuration there, the problem keeps the clearance on the exact shapes only from the
+    start (its spheres' margin lowered by CHAIN_INFLATION, as ``plan``'s fallback of that name
+    does, and the dense check on the exact shapes decides): the spheres' own margin is then
+    out of reach at the grasp point, so a run on it could only fail (``TIGHT_REACH``)."""
     s, model, chains = prob.scenario, prob.model, prob.chains
     R_t, p_t, r_g0 = prob.target_R, prob.target_p, prob.r_g0
     moving = tuple(j for j in range(7) if j not in prob.frozen)
@@ -69,11 +76,25 @@ def clear_reach(prob: Problem) -> None:
     margins = (s.clearance + GUESS_MARGIN_M, s.clearance)
     target = np.asarray(s.target)
     ok = same_side(prob)
-    clear = clear_reach_configuration(
-        model, q0, target, joints, at, margins, axis=axis, admissible=ok
-    )
-    if clear is None and axis is not None and not s.match_orientation:
-        clear = clear_reach_configuration(model, q0, target, joints, at, margins, admissible=ok)
+
+    def search(margins: tuple[float, ...], starts: int = 8) -> Reach | None:
+        clear = clear_reach_configuration(
+            model, q0, target, joints, at, margins, starts, axis=axis, admissible=ok
+        )
+        if clear is None and axis is not None and not s.match_orientation:
+            clear = clear_reach_configuration(
+                model, q0, target, joints, at, margins, starts, admissible=ok
+            )
+        return clear
+
+    clear = search(margins)
+    if clear is None:  # none on the spheres: one on the exact shapes, near the plain reach?
+        # (from the plain reach only: the spread-out starts were tried on the spheres, and
+        # where this first try fails they fail too, at ~50 ms each)
+        clear = search((s.clearance - CHAIN_INFLATION,), starts=0)
+        if clear is not None:
+            prob.clearance_pad -= CHAIN_INFLATION
+            prob.tight_reach = True
     if clear is not None:  # else the optimizer starts from the plain reach and tries its best
         prob.q_reach = clear.q_arm
 
@@ -204,8 +225,9 @@ def flyable_path(prob: Problem) -> tuple[Array, Array] | None:
     s = prob.scenario
     try:
         sub = build_problem(
-            prob.model, s.with_(case="C1"), frozen=_frozen(prob), reach_hint=prob.q_reach
-        )
+            prob.model, s.with_(case="C1"), frozen=_frozen(prob), reach_hint=prob.q_reach,
+            tight_reach=prob.tight_reach,
+        )  # fmt: skip
         res = solve(sub)
     except InfeasiblePlanError:
         return None
