@@ -99,9 +99,8 @@ def plan(
             tried.append(HALFWAY)
         prob = build_problem(model, scenario)
     kw["hessian"] = None  # the other starts learn their own curvature
-    tight = prob.tight_reach  # every start keeps the clearance on the exact shapes only
     try:
-        return _tight_noted(solve(prob, t_start=t0, **kw), tight)
+        return solve(prob, t_start=t0, **kw)
     except InfeasiblePlanError as exc:
         first = exc
         tried.append("the case's initial guess")
@@ -115,9 +114,7 @@ def plan(
         alt = (
             None
             if other == prob.guess
-            else build_problem(
-                model, scenario, start=other, reach_hint=prob.q_reach, tight_reach=tight
-            )
+            else build_problem(model, scenario, start=other, **prob.same_reach())
         )
         if alt is None or alt.guess == prob.guess:
             tried.append(NO_FLYABLE)
@@ -128,7 +125,7 @@ def plan(
                 tried.append(START_NAMES[other])
                 failed.append((START_NAMES[other], exc))
             else:
-                return _tight_noted(_found_by(res, START_NAMES[other], tried), tight)
+                return _found_by(res, START_NAMES[other], tried)
     coarse = _default_grid(scenario)
     if coarse is not None and first.report is not None:
         # the same request on the default grid, from its own start, refit onto this one: the
@@ -141,15 +138,14 @@ def plan(
         else:
             x0 = regridded(build_problem(model, coarse, source.x), source.x, prob)
             try:
-                regrid = build_problem(
-                    model, scenario, x0, reach_hint=prob.q_reach, tight_reach=tight
+                res = solve(
+                    build_problem(model, scenario, x0, **prob.same_reach()), t_start=t0, **kw
                 )
-                res = solve(regrid, t_start=t0, **kw)
             except InfeasiblePlanError as exc:
                 tried.append(DEFAULT_GRID)
                 failed.append((DEFAULT_GRID, exc))
             else:
-                return _tight_noted(_found_by(res, DEFAULT_GRID, tried), tight)
+                return _found_by(res, DEFAULT_GRID, tried)
     if first.report is not None:
         # the case's own start again (its x0 and reaching configuration, not searched anew):
         # - WIDE: the clearance constrained from the start wherever the start's motion comes
@@ -168,7 +164,7 @@ def plan(
         attempts: list[tuple[str, str | None, NDArray | None, float, str, float | None]] = []
         if scenario.avoid_collisions:  # else WIDE and TIGHT have nothing to change
             attempts.append((WIDE, WIDE, prob.x0, SCREEN_WIDE_M, "sqp", None))
-        if scenario.avoid_collisions and not tight:  # (a tight problem is TIGHT already)
+        if scenario.avoid_collisions and not prob.tight_reach:  # (else it is TIGHT already)
             attempts += [
                 (f"{TIGHT}, from the closest plan so far", None, None, SCREEN_M, "sqp", TIGHT_PAD),
                 (f"{TIGHT}, from the case's initial guess", TIGHT, prob.x0, SCREEN_M, "sqp",
@@ -191,10 +187,7 @@ def plan(
                 x_from = min(failed, key=lambda f: _closeness(f[1]))[1].x
             if x_from is None or len(x_from) != len(prob.x0):
                 continue  # no iterate to go on from
-            again = build_problem(
-                model, scenario, x_from, reach_hint=prob.q_reach, screen_m=screen_m,
-                tight_reach=tight,
-            )  # fmt: skip
+            again = build_problem(model, scenario, x_from, screen_m=screen_m, **prob.same_reach())
             if pad is not None:
                 again.clearance_pad = pad
                 again.reset()
@@ -205,7 +198,7 @@ def plan(
                     tried.append(listed)
                 failed.append((how, exc))
             else:
-                return _tight_noted(_found_by(res, how, tried), tight)
+                return _found_by(res, how, tried)
     how, closest = min(failed, key=lambda f: _closeness(f[1]))
     where = "" if closest is first else f"; the closest plan is from {how}"
     raise InfeasiblePlanError(
@@ -229,12 +222,6 @@ def _closeness(exc: InfeasiblePlanError) -> tuple[int, float]:
 def _found_by(res: PlanResult, how: str, tried: list[str]) -> PlanResult:
     """``res`` noted as found by the start ``how`` after none was from those ``tried``."""
     return _noted(res, f"by {how} (none found from {', '.join(tried)})")
-
-
-def _tight_noted(res: PlanResult, tight: bool) -> PlanResult:
-    """``res``, noted as keeping the clearance on the exact shapes only if ``tight`` (its
-    problem's ``tight_reach``)."""
-    return _noted(res, TIGHT_REACH) if tight else res
 
 
 def _noted(res: PlanResult, note: str) -> PlanResult:
@@ -265,18 +252,6 @@ WIDE = f"the case's initial guess with the clearance screened {SCREEN_WIDE_M * 1
 #: planned from a perturbed start); C2 still finds none (9.9 s).
 TIGHT = "the clearance kept on the exact shapes only"
 TIGHT_PAD = CLEARANCE_PAD - CHAIN_INFLATION
-#: a request whose grasp point no reaching configuration reaches with the clearance kept on
-#: the spheres, while one keeps it on the exact shapes, is planned that way from the start
-#: (``dmc.planner.starts.clear_reach``; its answer says so). Measured on 135 grasp points of
-#: C1 (each chaser's own and 6 within 5 cm, on the four chasers and 15 generated ones): the
-#: search found none on the spheres for 15 (0.3-0.85 s each); C1 planned 11 of them, 8 only
-#: from TIGHT after the case's start and WIDE had failed. On the spheres' margin less
-#: CHAIN_INFLATION, from the plain reach, it finds one for 3 (random8_7's, 11 iterations):
-#: C1 and C4 plan them from their own start (C4 0.99 / 1.47 / 1.13 s, 1.8-2.0 s before)
-TIGHT_REACH = (
-    "with the clearance kept on the exact shapes only (no configuration that reaches the "
-    "grasp point keeps it on the optimizer's sphere chains)"
-)
 #: last, the case's initial guess moved by PERTURBATION times a normal draw
 #: (scaled variables: the guess's own are ~0.03-1.4), for each of PERTURBED_STARTS fixed
 #: draws (numpy's default_rng(0)). C2's runs from nearby starts part ways. Measured with these
@@ -352,7 +327,7 @@ def _through(model, prob: Problem, via: NDArray, t0: float, kw: dict) -> PlanRes
     s_via = s.with_(target=tuple(float(v) for v in via))
     try:
         mid = solve(build_problem(model, s_via, prob.x0), warm_started=True, t_start=t0, **kw)
-        end = build_problem(model, s, mid.x, reach_hint=prob.q_reach)
+        end = build_problem(model, s, mid.x, **prob.same_reach())
         # the Hessian as plan() would carry it from that start (so the sidecar repeats it)
         near = float(np.linalg.norm(_start_miss(end))) <= CARRY_MAX_M
         carried: dict[str, Any] = dict(kw, hessian=mid.hessian if near else None)

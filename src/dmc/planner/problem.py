@@ -363,6 +363,19 @@ class Problem:
         """Forget cached evaluations (after the constraint set or margin changed)."""
         self._memo.clear()
 
+    def keep_clear_on_exact_shapes(self) -> None:
+        """Its reaching configuration keeps the clearance on the exact shapes only: lower the
+        spheres' margin by CHAIN_INFLATION (the dense check on the exact shapes decides) and
+        say so (``tight_reach``)."""
+        self.clearance_pad -= CHAIN_INFLATION
+        self.tight_reach = True
+        self.reset()
+
+    def same_reach(self) -> dict:
+        """``build_problem`` arguments for another problem of the same request that heads to
+        this one's reaching configuration (found once: its search can take ~1 s)."""
+        return dict(reach_hint=self.q_reach, tight_reach=self.tight_reach)
+
     @property
     def substeps(self) -> int:
         """Steps of the decoded motion per output interval: at least DENSE per optimizer step."""
@@ -978,8 +991,7 @@ def build_problem(
         if reach_hint is not None:
             prob.q_reach = np.asarray(reach_hint, dtype=float)
             if tight_reach:
-                prob.clearance_pad -= CHAIN_INFLATION
-                prob.tight_reach = True
+                prob.keep_clear_on_exact_shapes()
         elif not warm:
             clear_reach(prob)
     if prob.pivots is not None and not warm and reach_hint is None:

@@ -79,6 +79,19 @@ PREVIEW_MESSAGE = "stopped at the first feasible iterate (a preview: not yet the
 #: can leave the constraints on its way down a flat valley and end off them at its iteration
 #: limit (seen: a C2 preview was feasible at its 2nd iteration and 3e-3 off at its 10th)
 FALLBACK_MESSAGE = "returned the shortest earlier iterate that kept every constraint"
+#: a request whose grasp point no reaching configuration reaches with the clearance kept on
+#: the spheres, while one keeps it on the exact shapes, is planned that way from the start
+#: (``Problem.tight_reach``, ``dmc.planner.starts.clear_reach``), and its answer says so.
+#: Measured on 135 grasp points of C1 (each chaser's own and 6 within 5 cm, on the four
+#: chasers and 15 generated ones): the search found none on the spheres for 15 (0.3-0.85 s
+#: each); C1 planned 11 of them, 8 only from TIGHT after the case's start and WIDE had
+#: failed. On the spheres' margin less CHAIN_INFLATION, from the plain reach, it finds one
+#: for 3 (random8_7's, 11 iterations): C1 and C4 plan them from their own start (C4 0.99 /
+#: 1.47 / 1.13 s, 1.8-2.0 s before)
+TIGHT_REACH = (
+    "with the clearance kept on the exact shapes only (no configuration that reaches the "
+    "grasp point keeps it on the optimizer's sphere chains)"
+)
 #: SciPy's SLSQP from the case's initial guess was the last try before "no plan" until
 #: 2026-12-21 (on 2026-12-16, of 7 grasp points near the paper's, it had planned 4, one of them
 #: only it). Measured since: it planned none of 276 requests (C1, C2 and C4 at each chaser's own
@@ -297,9 +310,8 @@ def solve(
                 f"{err:.2g} rad)"
             )
             grid: dict[str, Any] = dict(
-                reach_hint=prob.q_reach, opt_steps=finer, screen_m=prob.screen_m,
-                tight_reach=prob.tight_reach,
-            )  # fmt: skip
+                opt_steps=finer, screen_m=prob.screen_m, **prob.same_reach()
+            )
             again = build_problem(prob.model, prob.scenario, x, **grid)
             hessian = exc.hessian  # the variables are the same
             if _sampled_violation(again.evaluate(x)) > UNCONVERGED:
@@ -434,6 +446,8 @@ def _checked(
     ``hessians``: SLSQP's last factor and the one it started from."""
     ev = problem.evaluate(x)
     traj = problem.trajectory(x, dense.at_anchors)  # the dense check's anchors: the samples
+    if problem.tight_reach:
+        message = f"{message.strip()}; {TIGHT_REACH}"
     report = SolverReport(
         bool(res.success) or stopped,
         int(res.status),

@@ -93,8 +93,7 @@ def clear_reach(prob: Problem) -> None:
         # where this first try fails they fail too, at ~50 ms each)
         clear = search((s.clearance - CHAIN_INFLATION,), starts=0)
         if clear is not None:
-            prob.clearance_pad -= CHAIN_INFLATION
-            prob.tight_reach = True
+            prob.keep_clear_on_exact_shapes()
     if clear is not None:  # else the optimizer starts from the plain reach and tries its best
         prob.q_reach = clear.q_arm
 
@@ -225,9 +224,8 @@ def flyable_path(prob: Problem) -> tuple[Array, Array] | None:
     s = prob.scenario
     try:
         sub = build_problem(
-            prob.model, s.with_(case="C1"), frozen=_frozen(prob), reach_hint=prob.q_reach,
-            tight_reach=prob.tight_reach,
-        )  # fmt: skip
+            prob.model, s.with_(case="C1"), frozen=_frozen(prob), **prob.same_reach()
+        )
         res = solve(sub)
     except InfeasiblePlanError:
         return None
