@@ -528,6 +528,46 @@ def test_a_warm_start_that_leads_nowhere_is_continued_through_the_halfway_point(
     assert np.linalg.norm(p_ee - np.asarray(moved.target)) < 1e-3
 
 
+def test_a_no_plan_answer_says_how_near_the_clearest_reach_comes(model, monkeypatch):
+    """The paper's grasp point with 7 cm clearance (the start keeps 7.2 cm): no configuration
+    that reaches it keeps the clearance in the search, and the optimizer starts from the
+    plain inverse kinematics (measured: every start of C1 then ends 3.5 mm short, 9.6 s). The
+    "no plan" answer says how near the clearest reaching configuration found comes, and
+    that number means what it says: with the clearance a millimetre below it, the search
+    finds a configuration that reaches the grasp point and keeps it on the exact shapes."""
+    import sys
+
+    from dmc import InfeasiblePlanError
+    from dmc.planner.guess import dmc_position
+
+    s = PAPER_SCENARIO.with_(case="C1", clearance=0.07)
+    assert not build_problem(model, PAPER_SCENARIO.with_(case="C1")).reach_blocked
+    assert build_problem(model, s).reach_blocked
+
+    def failing(prob, t_start=None, **kw):  # every start: no plan, without solving
+        raise InfeasiblePlanError("reach", 0.0035, "the end effector ends 3.5 mm from the target")
+
+    monkeypatch.setattr(sys.modules["dmc.planner.chain"], "solve", failing)
+    with pytest.raises(InfeasiblePlanError) as err:
+        plan(model, s)
+    found = re.search(
+        r"; no arm configuration that reaches the grasp point and keeps the clearance was found "
+        r"\(searched from 9 starts\): in the clearest one found, (\S+) and (\S+) come within "
+        r"([0-9.]+) m of each other \(clearance 0.07 m\); move the grasp point or lower the "
+        r"clearance$",
+        str(err.value),
+    )
+    assert found is not None, str(err.value)
+    least = float(found.group(3))
+    assert 0.05 < least < 0.07  # measured: link6 and target, 0.068 m
+    lower = s.with_(clearance=least - 1e-3)
+    prob = build_problem(model, lower)
+    assert not prob.reach_blocked
+    q0 = np.asarray(s.q0_arm)
+    assert np.linalg.norm(dmc_position(model, prob.q_reach, q0) - np.asarray(s.target)) < 1e-4
+    assert prob.distances(prob.q_reach, s.t_f).min() >= lower.clearance - 1e-6
+
+
 def test_an_infeasible_answer_says_which_starts_were_tried(model):
     s = PAPER_SCENARIO.with_(case="C2", target=(1.767, -1.563, 1.899))
     from dmc import InfeasiblePlanError

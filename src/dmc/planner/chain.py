@@ -18,7 +18,7 @@ from dmc.planner.problem import CLEARANCE_PAD, Problem
 from dmc.planner.scenario import Scenario
 from dmc.planner.screening import SCREEN_M
 from dmc.planner.solve import PlanResult, WarmStart, one_blas_thread, solve
-from dmc.planner.starts import regridded
+from dmc.planner.starts import blocked_reach, regridded
 
 #: SLSQP iterations a warm start gets before the default guess is tried. SLSQP starts each run
 #: with an identity Hessian, so even a small move costs C2 a new descent of its flat valley:
@@ -201,10 +201,11 @@ def plan(
                 return _found_by(res, how, tried)
     how, closest = min(failed, key=lambda f: _closeness(f[1]))
     where = "" if closest is first else f"; the closest plan is from {how}"
+    why = f"; {blocked_reach(prob)}" if prob.reach_blocked else ""
     raise InfeasiblePlanError(
         closest.constraint,
         closest.violation,
-        f"{closest} (starts tried: {', '.join(tried)}{where})",
+        f"{closest} (starts tried: {', '.join(tried)}{where}){why}",
         closest.report,
         closest.x,
         closest.broken,

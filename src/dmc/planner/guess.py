@@ -271,6 +271,78 @@ def isolated_reaches(
     return found
 
 
+def _reach_rows(model: ChaserModel, q0_arm: NDArray, target: NDArray, joints, axis):
+    """(idx, lo, hi, full, pos_res, res, jac, reached) of :func:`_subspace` with the reach's
+    equality rows res (the position error [m], and with ``axis`` (3,) the approach axis's
+    error across it, times AXIS_WEIGHT), their Jacobian jac, and the test that z reaches."""
+    idx, lo, hi, full, pos_res = _subspace(model, q0_arm, target, joints)
+    if axis is not None:
+        b1, b2 = perpendicular_basis(axis)
+        B = np.vstack([b1, b2])
+
+    def res(z: NDArray) -> NDArray:
+        if axis is None:
+            return pos_res(z)
+        return np.concatenate([pos_res(z), AXIS_WEIGHT * (B @ approach_axis(model, full(z))[0])])
+
+    def jac(z: NDArray) -> NDArray:
+        J = dmc_kinematics(model, full(z)).J_star[:, idx]
+        if axis is None:
+            return J
+        return np.vstack([J, AXIS_WEIGHT * (B @ approach_axis(model, full(z))[1][:, idx])])
+
+    def reached(z: NDArray) -> bool:
+        ok = bool(np.linalg.norm(pos_res(z)) < REACH_TOL)
+        return ok and (axis is None or axis_error(model, full(z), axis) < AXIS_TOL)
+
+    return idx, lo, hi, full, pos_res, res, jac, reached
+
+
+def clearest_reach(
+    model: ChaserModel,
+    q0_arm: NDArray,
+    target: NDArray,
+    joints: tuple[int, ...],
+    distances: Callable[[NDArray, NDArray | None], tuple[NDArray, NDArray]],
+    q_from: NDArray,
+    axis: NDArray | None = None,
+) -> NDArray | None:
+    """The reaching configuration (7,) [rad] whose bodies come least near each other, near
+    ``q_from`` (a reaching configuration): maximises the least of ``distances`` (as in
+    :func:`clear_reach_configuration`) over the moving ``joints``, subject to the reach (and
+    ``axis``) and the joint limits (SLSQP on (z, t): max t, distances >= t); None if it ends
+    off the grasp point. What :func:`clear_reach_configuration` comes short of, when it
+    finds nothing: how near the margin a reaching configuration can be found."""
+    q0_arm = np.asarray(q0_arm, dtype=float)
+    target = np.asarray(target, dtype=float)
+    idx, lo, hi, full, _, res, jac, reached = _reach_rows(model, q0_arm, target, joints, axis)
+    z0 = np.clip(np.asarray(q_from, dtype=float)[idx], lo, hi)
+    n = len(idx)
+
+    def margin_rows(y: NDArray) -> NDArray:
+        return distances(full(y[:n]), None)[0] - y[n]
+
+    def margin_jac(y: NDArray) -> NDArray:
+        G = distances(full(y[:n]), None)[1][:, idx]
+        return np.hstack([G, -np.ones((len(G), 1))])
+
+    sol = minimize(
+        lambda y: -y[n],
+        np.append(z0, distances(full(z0), None)[0].min()),
+        jac=lambda y: np.append(np.zeros(n), -1.0),
+        method="SLSQP",
+        bounds=[*zip(lo, hi, strict=True), (None, None)],
+        constraints=[
+            {"type": "eq", "fun": lambda y: res(y[:n]), "jac": lambda y: np.hstack(
+                [jac(y[:n]), np.zeros((len(res(y[:n])), 1))])},
+            {"type": "ineq", "fun": margin_rows, "jac": margin_jac},
+        ],
+        options={"maxiter": 100, "ftol": 1e-10},
+    )  # fmt: skip
+    z = np.clip(sol.x[:n], lo, hi)
+    return full(z) if reached(z) else None
+
+
 def clear_reach_configuration(
     model: ChaserModel,
     q0_arm: NDArray,
@@ -299,26 +371,8 @@ def clear_reach_configuration(
     """
     q0_arm = np.asarray(q0_arm, dtype=float)
     target = np.asarray(target, dtype=float)
-    idx, lo, hi, full, pos_res = _subspace(model, q0_arm, target, joints)
+    idx, lo, hi, full, pos_res, res, jac, reached = _reach_rows(model, q0_arm, target, joints, axis)
     z_ref = q0_arm[idx]
-    if axis is not None:
-        b1, b2 = perpendicular_basis(axis)
-        B = np.vstack([b1, b2])
-
-    def res(z: NDArray) -> NDArray:
-        if axis is None:
-            return pos_res(z)
-        return np.concatenate([pos_res(z), AXIS_WEIGHT * (B @ approach_axis(model, full(z))[0])])
-
-    def jac(z: NDArray) -> NDArray:
-        J = dmc_kinematics(model, full(z)).J_star[:, idx]
-        if axis is None:
-            return J
-        return np.vstack([J, AXIS_WEIGHT * (B @ approach_axis(model, full(z))[1][:, idx])])
-
-    def reached(z: NDArray) -> bool:
-        ok = bool(np.linalg.norm(pos_res(z)) < REACH_TOL)
-        return ok and (axis is None or axis_error(model, full(z), axis) < AXIS_TOL)
 
     if len(idx) <= 3:  # isolated solutions: find them, keep the nearest clear one
         best: tuple[float, NDArray] | None = None
@@ -368,7 +422,8 @@ def clear_reach_configuration(
     rng = np.random.default_rng(0)  # fixed: the same request gives the same guess
     candidates = [first, *(rng.uniform(lo, hi) for _ in range(starts))]
     tries = [(mg, first) for mg in margins] + [(margins[-1], z0) for z0 in candidates[1:]]
-    for margin, z0 in tries:
+
+    def from_start(margin: float, z0: NDArray) -> Reach | None:
         # the room to spare is often not there: a short try, then the margin itself
         maxiter = 60 if margin == margins[-1] else SPARE_ITERATIONS
         z = np.clip(z0, lo, hi)
@@ -383,7 +438,23 @@ def clear_reach_configuration(
         r = pos_res(z)
         if reached(z) and D.min() >= margin - 1e-6:
             return Reach(full(z), float(np.linalg.norm(r)), r + target)
-    return None
+        return None
+
+    for margin, z0 in tries:
+        found = from_start(margin, z0)
+        if found is not None:
+            return found
+    # last, the clearest reaching configuration near the plain one (where the tries above,
+    # which head for q0, can stall between pairs that each need the arm elsewhere), and from
+    # it the one nearest q0 that keeps the margin
+    clearest = clearest_reach(model, q0_arm, target, joints, distances, full(first), axis)
+    if clearest is None or distances(clearest, None)[0].min() < margins[-1] - 1e-6:
+        return None
+    found = from_start(margins[-1], clearest[idx])
+    if found is not None:
+        return found
+    r = pos_res(clearest[idx])
+    return Reach(clearest, float(np.linalg.norm(r)), r + target)
 
 
 def track_path(

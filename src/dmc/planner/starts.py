@@ -20,6 +20,7 @@ from dmc.planner.acceptance import CLEARANCE_TOL
 from dmc.planner.guess import (
     Reach,
     clear_reach_configuration,
+    clearest_reach,
     isolated_reaches,
     smooth_step,
     track_path,
@@ -37,6 +38,8 @@ GUESS_MARGIN_M = 0.02  # [m] the guess's reaching configuration keeps clearance 
 CORRIDOR_FRACTION = 0.3
 CORRIDOR_TURN_RAD = np.radians(15.0)
 CORRIDOR_BACK_M = 0.25
+#: the clear reach is searched from the plain inverse kinematics and this many spread-out starts
+REACH_STARTS = 8
 
 
 def clear_reach(prob: Problem) -> None:
@@ -48,27 +51,9 @@ def clear_reach(prob: Problem) -> None:
     start (its spheres' margin lowered by CHAIN_INFLATION, as ``plan``'s fallback of that name
     does, and the dense check on the exact shapes decides): the spheres' own margin is then
     out of reach at the grasp point, so a run on it could only fail (``TIGHT_REACH``)."""
-    s, model, chains = prob.scenario, prob.model, prob.chains
-    R_t, p_t, r_g0 = prob.target_R, prob.target_p, prob.r_g0
-    moving = tuple(j for j in range(7) if j not in prob.frozen)
-    joints = moving if prob.pivots is None else prob.pivots
-    all_pairs = np.column_stack(
-        [np.zeros(prob.chains.n_pairs, np.int64), np.arange(prob.chains.n_pairs)]
-    )
-
-    last: dict[tuple[bytes, bytes | None], tuple[Array, Array]] = {}
-
-    def at(q: Array, pairs: Array | None) -> tuple[Array, Array]:
-        # SLSQP asks for the values and then the Jacobian at the same q: computed once
-        key = (np.asarray(q, dtype=float).tobytes(), None if pairs is None else pairs.tobytes())
-        if key not in last:
-            items = all_pairs if pairs is None else all_pairs[pairs]
-            D, G = sphere_distances(chains, model, q[None], items, R_t, p_t, r_g0)
-            assert G is not None  # asked for
-            last.clear()
-            last[key] = (D, G)
-        return last[key]
-
+    s, model = prob.scenario, prob.model
+    joints = _reach_joints(prob)
+    at = _chain_distances(prob)
     q0 = np.asarray(s.q0_arm, dtype=float)
     # a spinning target is met along its fixture's axis even when that is not required
     aligned = (s.match_orientation or prob.motion.spinning) and len(joints) >= 5
@@ -77,7 +62,7 @@ def clear_reach(prob: Problem) -> None:
     target = np.asarray(s.target)
     ok = same_side(prob)
 
-    def search(margins: tuple[float, ...], starts: int = 8) -> Reach | None:
+    def search(margins: tuple[float, ...], starts: int = REACH_STARTS) -> Reach | None:
         clear = clear_reach_configuration(
             model, q0, target, joints, at, margins, starts, axis=axis, admissible=ok
         )
@@ -96,6 +81,67 @@ def clear_reach(prob: Problem) -> None:
             prob.keep_clear_on_exact_shapes()
     if clear is not None:  # else the optimizer starts from the plain reach and tries its best
         prob.q_reach = clear.q_arm
+    prob.reach_blocked = clear is None
+
+
+def _reach_joints(prob: Problem) -> tuple[int, ...]:
+    """The joints a reaching configuration of ``prob`` may move (C3: its three pivots)."""
+    if prob.pivots is not None:
+        return prob.pivots
+    return tuple(j for j in range(7) if j not in prob.frozen)
+
+
+def _chain_distances(prob: Problem) -> Callable[[Array, Array | None], tuple[Array, Array]]:
+    """(q, pairs) -> the signed distances (P,) [m] of the sphere-chain pairs ``pairs`` (None:
+    all) at arm angles q (7,) at t_f, and their gradients (P, 7) [m/rad] (the last call kept:
+    SLSQP asks for the values and then the Jacobian at the same q)."""
+    model, chains = prob.model, prob.chains
+    R_t, p_t, r_g0 = prob.target_R, prob.target_p, prob.r_g0
+    all_pairs = np.column_stack([np.zeros(chains.n_pairs, np.int64), np.arange(chains.n_pairs)])
+    last: dict[tuple[bytes, bytes | None], tuple[Array, Array]] = {}
+
+    def at(q: Array, pairs: Array | None) -> tuple[Array, Array]:
+        key = (np.asarray(q, dtype=float).tobytes(), None if pairs is None else pairs.tobytes())
+        if key not in last:
+            items = all_pairs if pairs is None else all_pairs[pairs]
+            D, G = sphere_distances(chains, model, q[None], items, R_t, p_t, r_g0)
+            assert G is not None  # asked for
+            last.clear()
+            last[key] = (D, G)
+        return last[key]
+
+    return at
+
+
+def blocked_reach(prob: Problem) -> str:
+    """Why ``prob``'s search found no reaching configuration that keeps the clearance
+    (``Problem.reach_blocked``), for a "no plan" answer: which bodies come how near each other
+    at t_f (on the exact shapes) in the clearest reaching configuration found, from the plain
+    inverse kinematics it heads to instead (:func:`~dmc.planner.guess.clearest_reach`)."""
+    s = prob.scenario
+    axis = prob.motion.desired_axis if s.match_orientation else None
+    found = [prob.q_reach]
+    q = clearest_reach(
+        prob.model, np.asarray(s.q0_arm, dtype=float), np.asarray(s.target), _reach_joints(prob),
+        _chain_distances(prob), prob.q_reach, axis,
+    )  # fmt: skip
+    if q is not None:
+        found.append(q)
+    D = [prob.distances(q, s.t_f)[0] for q in found]
+    i = int(np.argmax([d.min() for d in D]))
+    k = int(np.argmin(D[i]))
+    a, b = prob.collision.pair_bodies[k]
+    d = float(D[i][k])
+    how = (
+        f"{a} and {b} pass through each other by {-d:.3f} m"
+        if d < 0
+        else f"{a} and {b} come within {d:.3f} m of each other"
+    )
+    return (
+        f"no arm configuration that reaches the grasp point and keeps the clearance was found "
+        f"(searched from {REACH_STARTS + 1} starts): in the clearest one found, {how} (clearance "
+        f"{s.clearance:g} m); move the grasp point or lower the clearance"
+    )
 
 
 #: C3: a reaching configuration's basic-solution determinant, relative to t_0, must exceed this
