@@ -554,7 +554,7 @@ def test_a_no_plan_answer_says_how_near_the_clearest_reach_comes(model, monkeypa
         r"; no arm configuration that reaches the grasp point and keeps the clearance was found "
         r"\(searched from 9 starts\): in the clearest one found, (\S+) and (\S+) come within "
         r"([0-9.]+) m of each other \(clearance 0.07 m\); move the grasp point or lower the "
-        r"clearance$",
+        r"clearance \(starts tried: ",
         str(err.value),
     )
     assert found is not None, str(err.value)

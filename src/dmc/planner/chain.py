@@ -63,8 +63,10 @@ def plan(
     the start whose last iterate came closest to a plan (the fewest constraints broken, then
     the smallest violation: a run can end far off, as one of C4's did with joint 7 307 deg
     past its limit where the others ended 2 cm from the grasp point), saying what else was
-    tried. Requests refused before solving (out of reach, inside the body, a case that cannot
-    match the orientation) are refused at once.
+    tried and, where the clear-reach search found no reaching configuration that keeps the
+    clearance (``Problem.reach_blocked``), how near the clearest one found comes
+    (``dmc.planner.starts.blocked_reach``). Requests refused before solving (out of reach,
+    inside the body, a case that cannot match the orientation) are refused at once.
     ``fallback=False`` (a live preview) solves once, from the warm start if there is one,
     with no second tries."""
     from dmc.planner.problem import build_problem
@@ -205,7 +207,7 @@ def plan(
     raise InfeasiblePlanError(
         closest.constraint,
         closest.violation,
-        f"{closest} (starts tried: {', '.join(tried)}{where}){why}",
+        f"{closest}{why} (starts tried: {', '.join(tried)}{where})",
         closest.report,
         closest.x,
         closest.broken,
