@@ -353,6 +353,7 @@ def clear_reach_configuration(
     starts: int = 8,
     axis: NDArray | None = None,
     admissible: Callable[[NDArray], bool] | None = None,
+    last_start: Callable[[], NDArray | None] | None = None,
 ) -> Reach | None:
     """A reaching configuration whose bodies keep a margin [m] apart, nearest to q0.
 
@@ -368,6 +369,10 @@ def clear_reach_configuration(
     (3,) the gripper's approach axis must also point along it (two more equalities, and
     a · axis >= 0). ``admissible(q)``: three joints only, a further test a configuration must
     pass (C3: on the start's side of the basic solution's singular configurations).
+    ``last_start()``: called only when every try fails, a reaching configuration (7,) [rad]
+    (or None) tried last (:func:`clearest_reach`: the tries head for q0 and can stall between
+    pairs that each need the arm elsewhere): if it keeps the margin, the nearest to q0 from
+    there, or itself.
     """
     q0_arm = np.asarray(q0_arm, dtype=float)
     target = np.asarray(target, dtype=float)
@@ -444,10 +449,7 @@ def clear_reach_configuration(
         found = from_start(margin, z0)
         if found is not None:
             return found
-    # last, the clearest reaching configuration near the plain one (where the tries above,
-    # which head for q0, can stall between pairs that each need the arm elsewhere), and from
-    # it the one nearest q0 that keeps the margin
-    clearest = clearest_reach(model, q0_arm, target, joints, distances, full(first), axis)
+    clearest = None if last_start is None else last_start()
     if clearest is None or distances(clearest, None)[0].min() < margins[-1] - 1e-6:
         return None
     found = from_start(margins[-1], clearest[idx])

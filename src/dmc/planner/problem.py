@@ -154,10 +154,10 @@ class Problem:
             point: ``tight_reach``).
         tight_reach: whether the reaching configuration keeps the clearance on the exact
             shapes only, not on the sphere chains (``dmc.planner.starts.clear_reach``).
-        reach_blocked: whether the search found no reaching configuration that keeps the
-            clearance (``dmc.planner.starts.clear_reach``: ``q_reach`` is then the plain
-            inverse kinematics); ``plan``'s "no plan" answer then says how near the clearest
-            one found comes (``dmc.planner.starts.blocked_reach``).
+        q_clearest: None, or (7,) [rad] where the search found no reaching configuration
+            that keeps the clearance (``dmc.planner.starts.clear_reach``; ``q_reach`` is then
+            the plain inverse kinematics): the clearest one it found, of which ``plan``'s "no
+            plan" answer says how near its bodies come (``dmc.planner.starts.blocked_reach``).
         frozen: C1 only: arm joints held still (their rate profiles are bounded to 0).
         limit_rows: which joint-limit and speed rows SLSQP sees (None: all); the others are
             far from their limits along the motion (``screen_limits``) and checked after.
@@ -187,7 +187,7 @@ class Problem:
     active_items: Array = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
     clearance_pad: float = CLEARANCE_PAD
     tight_reach: bool = False
-    reach_blocked: bool = False
+    q_clearest: Array | None = None
     frozen: tuple[int, ...] = ()
     limit_rows: Array | None = None
     eq_bias: Array | None = None
@@ -367,6 +367,11 @@ class Problem:
     def reset(self) -> None:
         """Forget cached evaluations (after the constraint set or margin changed)."""
         self._memo.clear()
+
+    @property
+    def reach_blocked(self) -> bool:
+        """Whether the search found no reaching configuration that keeps the clearance."""
+        return self.q_clearest is not None
 
     def keep_clear_on_exact_shapes(self) -> None:
         """Its reaching configuration keeps the clearance on the exact shapes only: lower the

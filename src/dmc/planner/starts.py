@@ -50,7 +50,10 @@ def clear_reach(prob: Problem) -> None:
     configuration there, the problem keeps the clearance on the exact shapes only from the
     start (its spheres' margin lowered by CHAIN_INFLATION, as ``plan``'s fallback of that name
     does, and the dense check on the exact shapes decides): the spheres' own margin is then
-    out of reach at the grasp point, so a run on it could only fail (``TIGHT_REACH``)."""
+    out of reach at the grasp point, so a run on it could only fail (``TIGHT_REACH``). Each
+    search's last start is the configuration that keeps the bodies furthest apart near the
+    plain reach (:func:`~dmc.planner.guess.clearest_reach`, found once); where nothing is
+    found, the clearer of it and the plain reach is kept as ``Problem.q_clearest``."""
     s, model = prob.scenario, prob.model
     joints = _reach_joints(prob)
     at = _chain_distances(prob)
@@ -61,15 +64,22 @@ def clear_reach(prob: Problem) -> None:
     margins = (s.clearance + GUESS_MARGIN_M, s.clearance)
     target = np.asarray(s.target)
     ok = same_side(prob)
+    q_plain = prob.q_reach
+    clearest: list[Array | None] = []  # found once, for every search that needs it
+
+    def clearest_start() -> Array | None:
+        if not clearest:
+            required = prob.motion.desired_axis if s.match_orientation else None
+            clearest.append(clearest_reach(model, q0, target, joints, at, q_plain, required))
+        return clearest[0]
 
     def search(margins: tuple[float, ...], starts: int = REACH_STARTS) -> Reach | None:
+        kw: dict = dict(admissible=ok, last_start=clearest_start)
         clear = clear_reach_configuration(
-            model, q0, target, joints, at, margins, starts, axis=axis, admissible=ok
+            model, q0, target, joints, at, margins, starts, axis=axis, **kw
         )
         if clear is None and axis is not None and not s.match_orientation:
-            clear = clear_reach_configuration(
-                model, q0, target, joints, at, margins, starts, admissible=ok
-            )
+            clear = clear_reach_configuration(model, q0, target, joints, at, margins, starts, **kw)
         return clear
 
     clear = search(margins)
@@ -79,9 +89,14 @@ def clear_reach(prob: Problem) -> None:
         clear = search((s.clearance - CHAIN_INFLATION,), starts=0)
         if clear is not None:
             prob.keep_clear_on_exact_shapes()
-    if clear is not None:  # else the optimizer starts from the plain reach and tries its best
+    if clear is not None:
         prob.q_reach = clear.q_arm
-    prob.reach_blocked = clear is None
+        return
+    # the optimizer starts from the plain reach and tries its best; the clearer of the two is
+    # kept for the answer if it finds no plan
+    found = [q for q in (q_plain, clearest_start()) if q is not None]
+    least = [float(prob.distances(q, s.t_f)[0].min()) for q in found]
+    prob.q_clearest = found[int(np.argmax(least))]
 
 
 def _reach_joints(prob: Problem) -> tuple[int, ...]:
@@ -115,23 +130,14 @@ def _chain_distances(prob: Problem) -> Callable[[Array, Array | None], tuple[Arr
 
 def blocked_reach(prob: Problem) -> str:
     """Why ``prob``'s search found no reaching configuration that keeps the clearance
-    (``Problem.reach_blocked``), for a "no plan" answer: which bodies come how near each other
-    at t_f (on the exact shapes) in the clearest reaching configuration found, from the plain
-    inverse kinematics it heads to instead (:func:`~dmc.planner.guess.clearest_reach`)."""
+    (``Problem.q_clearest`` set), for a "no plan" answer: which bodies come how near each other
+    at t_f (on the exact shapes) in the clearest reaching configuration it found."""
     s = prob.scenario
-    axis = prob.motion.desired_axis if s.match_orientation else None
-    found = [prob.q_reach]
-    q = clearest_reach(
-        prob.model, np.asarray(s.q0_arm, dtype=float), np.asarray(s.target), _reach_joints(prob),
-        _chain_distances(prob), prob.q_reach, axis,
-    )  # fmt: skip
-    if q is not None:
-        found.append(q)
-    D = [prob.distances(q, s.t_f)[0] for q in found]
-    i = int(np.argmax([d.min() for d in D]))
-    k = int(np.argmin(D[i]))
+    assert prob.q_clearest is not None
+    D = prob.distances(prob.q_clearest, s.t_f)[0]
+    k = int(np.argmin(D))
     a, b = prob.collision.pair_bodies[k]
-    d = float(D[i][k])
+    d = float(D[k])
     how = (
         f"{a} and {b} pass through each other by {-d:.3f} m"
         if d < 0
