@@ -45,6 +45,14 @@ CLEARANCE_TOL = 5e-4  # [m] the dense check may find the clearance short by this
 SINGULAR_TOL = 1e-3
 
 
+def how_near(d: float) -> str:
+    """How two bodies a signed distance d [m] apart stand, for a message ("pass through each
+    other by 0.017 m", "come within 0.045 m of each other")."""
+    if d < 0:
+        return f"pass through each other by {-d:.3f} m"
+    return f"come within {d:.3f} m of each other"
+
+
 def dense_clearance(problem: Problem, x: NDArray) -> Clearance:
     """The least clearance of x's converged motion (``Problem.fine_motion``: at least DENSE
     samples per optimizer step), every pair evaluated at the output samples."""
@@ -179,11 +187,7 @@ def _broken(problem: Problem, traj: Trajectory, m: Metrics, x: NDArray | None) -
     if s.avoid_collisions and m.min_clearance_m < s.clearance - CLEARANCE_TOL:
         a, b = m.min_clearance_pair
         short = s.clearance - m.min_clearance_m
-        how = (
-            f"pass through each other by {-m.min_clearance_m:.3f} m"
-            if m.min_clearance_m < 0
-            else f"come within {m.min_clearance_m:.3f} m of each other"
-        )
+        how = how_near(m.min_clearance_m)
         out.append(_Broken(
             "collision",
             short,

@@ -16,7 +16,7 @@ from dmc.collision import CHAIN_INFLATION, sphere_distances
 from dmc.dmc_maps import wheel_rates_from_arm
 from dmc.errors import InfeasiblePlanError
 from dmc.momentum import dmc_kinematics
-from dmc.planner.acceptance import CLEARANCE_TOL
+from dmc.planner.acceptance import CLEARANCE_TOL, how_near
 from dmc.planner.guess import (
     Reach,
     clear_reach_configuration,
@@ -137,16 +137,11 @@ def blocked_reach(prob: Problem) -> str:
     D = prob.distances(prob.q_clearest, s.t_f)[0]
     k = int(np.argmin(D))
     a, b = prob.collision.pair_bodies[k]
-    d = float(D[k])
-    how = (
-        f"{a} and {b} pass through each other by {-d:.3f} m"
-        if d < 0
-        else f"{a} and {b} come within {d:.3f} m of each other"
-    )
+    how = how_near(float(D[k]))
     return (
         f"no arm configuration that reaches the grasp point and keeps the clearance was found "
-        f"(searched from {REACH_STARTS + 1} starts): in the clearest one found, {how} (clearance "
-        f"{s.clearance:g} m); move the grasp point or lower the clearance"
+        f"(searched from {REACH_STARTS + 1} starts): in the clearest one found, {a} and {b} {how} "
+        f"(clearance {s.clearance:g} m); move the grasp point or lower the clearance"
     )
 
 
@@ -226,11 +221,7 @@ def check_clear_grasp(prob: Problem) -> None:
         return
     a, b = prob.collision.pair_bodies[int(np.argmin(D[k]))]
     moving = [j + 1 for j in joints]
-    how = (
-        f"pass through each other by {-least[k]:.3f} m"
-        if least[k] < 0
-        else f"come within {least[k]:.3f} m of each other"
-    )
+    how = how_near(least[k])
     raise InfeasiblePlanError(
         "collision",
         s.clearance - least[k],
