@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dmc.model import ChaserModel
-from dmc.rotations import rotation_about_axis
+from dmc.rotations import cross, rotation_about_axis
 
 Array = NDArray
 
@@ -74,10 +74,10 @@ def link_poses(
     for b in range(1, model.nb):
         Rp, pp = Rs[model.parent[b]], ps[model.parent[b]]
         R_joint = Rp @ model.R_parent_joint[b]
-        p = pp + np.einsum("...ij,j->...i", Rp, model.p_parent_joint[b])
+        p = pp + Rp @ model.p_parent_joint[b]
         k = model.q_index[b]
         if k >= 0:
-            a_world = np.einsum("...ij,j->...i", R_joint, model.axis[b])
+            a_world = R_joint @ model.axis[b]
             jax[..., k, :] = a_world
             jpos[..., k, :] = p
             R = R_joint @ rotation_about_axis(model.axis[b], q[..., k])
@@ -87,7 +87,7 @@ def link_poses(
         ps.append(p)
     R_all = np.stack(Rs, axis=-3)
     p_all = np.stack(ps, axis=-2)
-    com = p_all + np.einsum("...bij,bj->...bi", R_all, model.com)
+    com = p_all + (R_all @ model.com[..., None])[..., 0]
     return LinkPoses(R_all, p_all, com, jax, jpos)
 
 
@@ -101,7 +101,7 @@ def point_jacobian(model: ChaserModel, poses: LinkPoses, body: int, point: Array
     Returns:
         (..., 3, n) [m/rad]: ``v = J @ dq``.
     """
-    cols = np.cross(poses.joint_axis, point[..., None, :] - poses.joint_pos)  # (..., n, 3)
+    cols = cross(poses.joint_axis, point[..., None, :] - poses.joint_pos)  # (..., n, 3)
     cols = cols * model.moves[body][:, None]
     return np.swapaxes(cols, -1, -2)
 
@@ -115,7 +115,7 @@ def com_jacobians(model: ChaserModel, poses: LinkPoses) -> tuple[Array, Array]:
     """
     rel = poses.com[..., :, None, :] - poses.joint_pos[..., None, :, :]  # (..., nb, n, 3)
     mask = model.moves[..., None]  # (nb, n, 1)
-    J_T = np.cross(poses.joint_axis[..., None, :, :], rel) * mask
+    J_T = cross(poses.joint_axis[..., None, :, :], rel) * mask
     J_R = np.broadcast_to(poses.joint_axis[..., None, :, :], rel.shape) * mask
     return np.swapaxes(J_T, -1, -2), np.swapaxes(J_R, -1, -2)
 

@@ -77,13 +77,11 @@ def momentum_matrices(
     r_g = np.einsum("b,...bi->...i", m, poses.com) / w
     r_bg = r_g - r_b
     S = skew(rel_b)  # (..., nb, 3, 3)
-    H_w = np.einsum("...bij->...ij", I_world) + np.einsum(
-        "b,...bki,...bkj->...ij", m, S, S
-    )  # Σ I_i + m_i Ŝᵀ Ŝ   (Ŝᵀ Ŝ = -Ŝ Ŝ)
+    mS = m[:, None, None] * S  # m_i Ŝ_i
+    # (sums over the bodies of batched matrix products: several times faster than einsum's)
+    H_w = (I_world + np.swapaxes(mS, -1, -2) @ S).sum(axis=-3)  # Σ I_i + m_i Ŝᵀ Ŝ
     J_P = np.einsum("b,...bin->...in", m, J_T)
-    H_Lphi = np.einsum("...bij,...bjn->...in", I_world, J_R) + np.einsum(
-        "b,...bij,...bjn->...in", m, S, J_T
-    )
+    H_Lphi = (I_world @ J_R + mS @ J_T).sum(axis=-3)
     Rbg = skew(r_bg)
     eye = np.broadcast_to(np.eye(3), Rbg.shape)
     H_b = np.concatenate(

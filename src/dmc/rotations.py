@@ -33,6 +33,14 @@ def skew(v: Array) -> Array:
     )
 
 
+def cross(a: NDArray, b: NDArray) -> NDArray:
+    """a × b over the last axis (..., 3), broadcast: ``np.cross`` without its axis handling
+    (several times faster on small batched arrays; analytic, so complex-step safe)."""
+    a1, a2, a3 = a[..., 0], a[..., 1], a[..., 2]
+    b1, b2, b3 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a2 * b3 - a3 * b2, a3 * b1 - a1 * b3, a1 * b2 - a2 * b1], axis=-1)
+
+
 def rotation_about_axis(axis: NDArray[np.floating], angle: Array) -> Array:
     """Rodrigues' formula, batched.
 
@@ -42,11 +50,15 @@ def rotation_about_axis(axis: NDArray[np.floating], angle: Array) -> Array:
     Returns:
         (..., 3, 3) rotation matrix.
     """
-    K = skew(np.broadcast_to(axis, (*np.shape(angle), 3)).astype(float))
+    axis = np.asarray(axis, dtype=float)
+    if axis.ndim == 1:  # one axis for every angle: K and K² once
+        x, y, z = axis
+        K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    else:
+        K = skew(np.broadcast_to(axis, (*np.shape(angle), 3)))
     s = np.sin(angle)[..., None, None]
     c = np.cos(angle)[..., None, None]
-    eye = np.eye(3)
-    return eye + s * K + (1.0 - c) * (K @ K)
+    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
 
 
 def rpy_to_matrix(rpy: NDArray[np.floating]) -> NDArray[np.floating]:
