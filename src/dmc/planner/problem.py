@@ -234,11 +234,8 @@ class Problem:
         return rows, np.vstack([Bm @ Da, Dw * ANG_SCALE])
 
     def _basis_at(self, t: Array) -> tuple[Array, Array]:
-        """(B(t), A(t)) of the rate basis at times t, computed once per grid."""
-        key = t.tobytes()
-        if key not in self._basis_memo:
-            self._basis_memo[key] = (self.basis.values(t), self.basis.integrals(t))
-        return self._basis_memo[key]
+        """(B(t), A(t)) of the rate basis at times t (``RateBasis.design``: once per grid)."""
+        return self.basis.design(t)
 
     # -- layout of x ---------------------------------------------------------------------
     @property
@@ -482,7 +479,7 @@ class Problem:
         t = self.t_opt if t is None else t
         blocks = self._blocks(x)
         if self.case == "C1":
-            return np.asarray(self.scenario.q0_arm) + self.basis.integrals(t) @ blocks[0]
+            return np.asarray(self.scenario.q0_arm) + self._basis_at(t)[1] @ blocks[0]
         if t is self.t_opt:
             return self._opt_rollout(self.full(x)[None, :], [C[None] for C in blocks])[0][0]
         return self._rollout([C[None] for C in blocks], t)[0][0]

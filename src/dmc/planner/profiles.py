@@ -7,6 +7,8 @@ precomputed for the times the planner needs.
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,6 +16,12 @@ from numpy.typing import NDArray
 from scipy.interpolate import BSpline
 
 DEGREE = 3
+#: design matrices (B(t), A(t)) kept for this many (t_f, n_knots, t) grids, shared by every
+#: problem on them: a warm re-solve builds a new problem each time, and computing them again
+#: took ~4 ms of its ~60 ms (the optimizer's RK4 stages, the output samples, the fine grid)
+DESIGN_CACHE = 16
+_designs: OrderedDict[tuple, tuple[NDArray[np.floating], NDArray[np.floating]]] = OrderedDict()
+_designs_lock = threading.Lock()
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,6 +54,24 @@ class RateBasis:
         spl = BSpline(self.knots, np.eye(self.n_knots), DEGREE).antiderivative()
         t = np.clip(t, 0.0, self.t_f)
         return spl(t) - spl(np.zeros(1))
+
+    def design(self, t: NDArray[np.floating]) -> tuple[NDArray[np.floating], NDArray[np.floating]]:
+        """(B(t), A(t)), each (len(t), M): :meth:`values` and :meth:`integrals` at times t,
+        computed once per grid and basis (the last DESIGN_CACHE of them are kept, read-only)."""
+        t = np.asarray(t, dtype=float)
+        key = (self.t_f, self.n_knots, t.shape, t.tobytes())
+        with _designs_lock:
+            hit = _designs.get(key)
+            if hit is not None:
+                _designs.move_to_end(key)
+                return hit
+        B, A = self.values(t), self.integrals(t)
+        B.flags.writeable = A.flags.writeable = False
+        with _designs_lock:
+            _designs[key] = (B, A)
+            while len(_designs) > DESIGN_CACHE:
+                _designs.popitem(last=False)
+        return B, A
 
     def fit(self, t: NDArray[np.floating], f: NDArray[np.floating]) -> NDArray[np.floating]:
         """Least-squares control points (M, d) with C[0] = 0 for samples f (len(t), d)."""
