@@ -56,7 +56,13 @@ def how_near(d: float) -> str:
 def dense_clearance(problem: Problem, x: NDArray) -> Clearance:
     """The least clearance of x's converged motion (``Problem.fine_motion``: at least DENSE
     samples per optimizer step), every pair evaluated at the output samples."""
-    t, q = problem.fine_motion(x)
+    return motion_clearance(problem, *problem.fine_motion(x))
+
+
+def motion_clearance(problem: Problem, t: NDArray, q: NDArray) -> Clearance:
+    """:func:`dense_clearance` of a decoded motion: times t (M,) [s] and arm angles q (M, 7)
+    [rad] on the fine grid. It changes nothing of the problem once its target poses at t are
+    cached (``Problem.target_poses``), so another thread may run it."""
     R_t, p_t = problem.target_poses(t)
     return dense_least_clearance(
         problem.collision, problem.model, t, q, R_t, p_t, problem.r_g0, problem.substeps

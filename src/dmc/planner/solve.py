@@ -34,10 +34,11 @@ import numpy as np
 from numpy.typing import NDArray
 from threadpoolctl import ThreadpoolController
 
+from dmc import _helper_thread
 from dmc.collision import Clearance
 from dmc.errors import CancelledError, InfeasiblePlanError
 from dmc.metrics import Metrics, plan_metrics
-from dmc.planner.acceptance import CLEARANCE_TOL, check_feasible, dense_clearance
+from dmc.planner.acceptance import CLEARANCE_TOL, check_feasible, motion_clearance
 from dmc.planner.problem import Evaluation, Problem
 from dmc.planner.scenario import Scenario
 from dmc.planner.screening import limit_thresholds, screen_items, screen_limits
@@ -400,7 +401,7 @@ def _solve_on_grid(
         )  # fmt: skip
         x, h = res.x, res.hessian  # a re-run goes on with the curvature learnt so far
         nit, nfev, njev = nit + res.nit, nfev + res.nfev, njev + res.njev
-        dense = dense_clearance(problem, x)
+        dense, traj = _checked_motion(problem, x)
         ev_x = problem.evaluate(x)
         if _violation(ev_x.eq, ev_x.ineq) > UNCONVERGED:
             break  # the run failed at its own samples: more pairs or margin would not help
@@ -411,8 +412,9 @@ def _solve_on_grid(
     hessians = (h, hessian0)
     try:
         return _checked(
-            problem, x, dense, res, message, counts, t0, warm_started, stopped[0], hessians
-        )
+            problem, x, dense, traj, res, message, counts, t0, warm_started, stopped[0],
+            hessians,
+        )  # fmt: skip
     except InfeasiblePlanError as exc:
         exc.hessian = h
         earlier = best[0]
@@ -423,17 +425,32 @@ def _solve_on_grid(
     message = f"{str(res.message).strip()}; {FALLBACK_MESSAGE}"
     try:
         return _checked(
-            problem, earlier, dense_clearance(problem, earlier), res, message, counts, t0,
+            problem, earlier, *_checked_motion(problem, earlier), res, message, counts, t0,
             warm_started, False, hessians,
         )  # fmt: skip
     except InfeasiblePlanError:
         raise last_error from None  # what the last iterate breaks (and it, to go on from)
 
 
+def _checked_motion(problem: Problem, x: NDArray) -> tuple[Clearance, Trajectory]:
+    """The dense clearance check of x's converged motion and its trajectory on the output
+    samples, with the check's least clearance at each. Both read the converged motion,
+    decoded first; the check (a compiled loop, which releases the GIL) then runs on this
+    thread while the helper thread builds the trajectory (numpy, which holds it)."""
+    t, q = problem.fine_motion(x)
+    problem.target_poses(t)  # cached here: the check only reads the problem
+    dense, traj = _helper_thread.both(
+        lambda: motion_clearance(problem, t, q),
+        lambda: problem.trajectory(x, np.zeros(len(problem.t))),
+    )
+    return dense, replace(traj, min_clearance=np.asarray(dense.at_anchors, dtype=float))
+
+
 def _checked(
     problem: Problem,
     x: NDArray,
     dense: Clearance,
+    traj: Trajectory,
     res,
     message: str,
     counts: tuple[int, int, int],
@@ -443,9 +460,9 @@ def _checked(
     hessians: tuple[NDArray | None, NDArray | None],
 ) -> PlanResult:
     """The plan of x with its report, if it passes :func:`check_feasible` (which raises).
+    ``dense``, ``traj``: x's dense check and trajectory (:func:`_checked_motion`);
     ``hessians``: SLSQP's last factor and the one it started from."""
     ev = problem.evaluate(x)
-    traj = problem.trajectory(x, dense.at_anchors)  # the dense check's anchors: the samples
     if problem.tight_reach:
         message = f"{message.strip()}; {TIGHT_REACH}"
     report = SolverReport(
