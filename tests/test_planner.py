@@ -844,3 +844,26 @@ def test_a_generated_chaser_follows_the_contract_and_plans_from_its_clear_start(
     traj = res.trajectory
     com = center_of_mass(m, link_poses(m, np.hstack([traj.q_arm, traj.q_rw]), None, traj.base_pos))
     assert np.abs(com - com[0]).max() < 1e-9
+
+
+def test_spline_design_matrices_are_the_basis_and_its_integral_for_each_knot_vector():
+    """RateBasis.design (kept across problems): B(t) sums to 1 (a clamped B-spline basis),
+    A(t) is B's integral (trapezoid on a grid 100x finer), and two bases with the same t_f and
+    number of knots but other knot vectors get their own matrices, read-only."""
+    from dmc.planner.profiles import RateBasis
+
+    a = RateBasis.make(100.0, 8)
+    b = RateBasis(100.0, 8, np.concatenate([[0.0] * 3, [0, 10, 20, 50, 70, 100], [100.0] * 3]))
+    t = np.linspace(0.0, 100.0, 101)
+    fine = np.linspace(0.0, 100.0, 10_001)
+    for basis in (a, b):
+        B, A = basis.design(t)
+        np.testing.assert_allclose(B.sum(axis=1), 1.0, atol=1e-12)
+        Bf = basis.design(fine)[0]
+        integral = np.concatenate(
+            [np.zeros((1, 8)), np.cumsum((Bf[1:] + Bf[:-1]) / 2 * np.diff(fine)[:, None], axis=0)]
+        )
+        np.testing.assert_allclose(A, integral[::100], atol=1e-5)
+        assert not B.flags.writeable and not A.flags.writeable
+        assert basis.design(t)[0] is B  # kept
+    assert np.abs(a.design(t)[0] - b.design(t)[0]).max() > 0.1

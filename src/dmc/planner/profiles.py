@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from scipy.interpolate import BSpline
 
 DEGREE = 3
-#: design matrices (B(t), A(t)) kept for this many (t_f, n_knots, t) grids, shared by every
+#: design matrices (B(t), A(t)) kept for this many (knots, t) grids, shared by every
 #: problem on them: a warm re-solve builds a new problem each time, and computing them again
 #: took ~4 ms of its ~60 ms (the optimizer's RK4 stages, the output samples, the fine grid)
 DESIGN_CACHE = 16
@@ -59,7 +59,7 @@ class RateBasis:
         """(B(t), A(t)), each (len(t), M): :meth:`values` and :meth:`integrals` at times t,
         computed once per grid and basis (the last DESIGN_CACHE of them are kept, read-only)."""
         t = np.asarray(t, dtype=float)
-        key = (self.t_f, self.n_knots, t.shape, t.tobytes())
+        key = (self.knots.tobytes(), t.shape, t.tobytes())
         with _designs_lock:
             hit = _designs.get(key)
             if hit is not None:
