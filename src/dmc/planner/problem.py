@@ -194,7 +194,7 @@ class Problem:
     screen_m: float = SCREEN_M
     guess: str = "straight"
     _memo: dict = field(default_factory=dict, repr=False)  # last evaluations, by x
-    _basis_memo: dict = field(default_factory=dict, repr=False)  # basis matrices, by grid
+    _basis_memo: dict = field(default_factory=dict, repr=False)  # constants and poses, by grid
 
     @property
     def v_capture(self) -> Array:
