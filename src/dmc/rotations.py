@@ -51,11 +51,8 @@ def rotation_about_axis(axis: NDArray[np.floating], angle: Array) -> Array:
         (..., 3, 3) rotation matrix.
     """
     axis = np.asarray(axis, dtype=float)
-    if axis.ndim == 1:  # one axis for every angle: K and K² once
-        x, y, z = axis
-        K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    else:
-        K = skew(np.broadcast_to(axis, (*np.shape(angle), 3)))
+    # one axis for every angle: K and K² once, (3, 3)
+    K = skew(axis if axis.ndim == 1 else np.broadcast_to(axis, (*np.shape(angle), 3)))
     s = np.sin(angle)[..., None, None]
     c = np.cos(angle)[..., None, None]
     return np.eye(3) + s * K + (1.0 - c) * (K @ K)

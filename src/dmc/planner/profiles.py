@@ -75,6 +75,6 @@ class RateBasis:
 
     def fit(self, t: NDArray[np.floating], f: NDArray[np.floating]) -> NDArray[np.floating]:
         """Least-squares control points (M, d) with C[0] = 0 for samples f (len(t), d)."""
-        B = self.values(t)[:, 1:]
+        B = self.design(t)[0][:, 1:]
         C = np.linalg.lstsq(B, f, rcond=None)[0]
         return np.vstack([np.zeros((1, f.shape[1])), C])

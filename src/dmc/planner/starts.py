@@ -282,7 +282,7 @@ def regridded(source: Problem, x: Array, target: Problem) -> Array:
     that fit (the paper's C2 planned with 8 knots, refit onto 24: 0.1 mm from the grasp point,
     the rows 5e-4 off at most)."""
     t = target.t
-    B = source.basis.values(t)
+    B = source.basis.design(t)[0]
     blocks = source.control_points(source.full(np.asarray(x, dtype=float))[None, :])
     return target.pack([target.basis.fit(t, B @ C[0]) for C in blocks])
 
