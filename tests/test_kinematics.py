@@ -215,3 +215,21 @@ def test_analytic_angle_derivatives_vs_finite_differences(model, rng):
             for k in range(7):
                 ref = rates(Q, U, Z + np.eye(7)[k], inv) - rates(Q, U, Z, inv)
                 np.testing.assert_allclose(Nz[..., k], ref, rtol=1e-9, atol=1e-10)
+
+
+def test_analytic_angle_derivatives_vs_complex_steps(model, rng):
+    """The compiled ∂H̃_bm/∂φ_m, ∂J*/∂φ_m and ∂(r_h - r_g)/∂φ_m to rounding error: against
+    complex-step derivatives (exact to ~1e-16, no truncation) of the numpy reference maps,
+    over the whole joint range (the serial-chain formulas split the columns a joint carries
+    rigidly from those it turns inside; both kinds are in every configuration)."""
+    Q = rng.uniform(-np.pi, np.pi, size=(6, 7))
+    _, _, dHt, dJs, _, drel = kinematics_jac_batch(Q, *kernel_constants(model)[1:])
+    for j in range(7):
+        K = dmc_kinematics(model, Q + 1e-30j * np.eye(7)[j])
+        scale = lambda a: max(1.0, np.abs(a.real).max())  # noqa: E731
+        for got, ref in (
+            (dHt[..., j], K.Ht_bm),
+            (dJs[..., j], K.J_star),
+            (drel[..., j], K.p_ee_rel - K.r_g_rel),
+        ):
+            np.testing.assert_allclose(got, ref.imag / 1e-30, rtol=0, atol=1e-12 * scale(ref))

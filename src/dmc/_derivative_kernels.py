@@ -13,8 +13,12 @@ move by k_j x (g_s - p_j) and its inertia about the base origin change by
 
 (I_Gs about g_s). Differentiating H̃_bm[:, k] = I_Sk k_k + M_k (c_Sk - r_g) x (k_k x (c_Sk -
 p_k)) and J*[:, k] = k_k x (r_h - p_k - (F_k - M_k p_k) / w) with these gives ∂H̃_bm/∂φ_j and
-∂J*/∂φ_j; eq. (3) is then differentiated through its 3 x 3 inverse. The tests compare every
-output with complex steps of :func:`dmc._kernels.arm_state` and finite differences.
+∂J*/∂φ_j. For a column k > j all of S_k turns rigidly with joint j, so the inertia terms
+cancel and ∂H̃_bm[:, k]/∂φ_j = k_j x (I_Sk k_k) + M_k ((ċ_Sk - ṙ_g) x l_k + (c_Sk - r_g) x
+(k_j x l_k)), l_k = k_k x (c_Sk - p_k); for k <= j the change of S_j's inertia about the
+origin is one symmetric 3 x 3 matrix per j. Eq. (3) is then differentiated through its
+3 x 3 inverse. The tests compare every output with complex steps of the numpy reference
+(:func:`dmc.momentum.dmc_kinematics`) and with finite differences.
 
 Derivative arrays put the angle index last: dHt[i, k, j] = ∂H̃_bm[i, k]/∂φ_j.
 """
@@ -54,7 +58,7 @@ def arm_state_jac(
     dHt (3,7,7), dJs (3,7,7), dpe (3,7) [m/rad] (r_h rel.), drg (3,7) [m/rad] (r_g rel.);
     dJs is left as it is unless ``with_js`` (eq. (3)'s rollout needs dHt only). ``ws``: the
     scratch space of :func:`jac_workspace` (every entry is written before it is read)."""
-    R, p, k_ax, c, Mj, Fj, Jj, g, IG, vecs = ws
+    R, p, k_ax, c, Mj, Fj, Jj, g, IG, vecs, cols, D, Dsym = ws
     arm_parts(q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, R, p, k_ax, c, Mj, Fj, Jj, p_ee)
     arm_assemble(p, k_ax, Mj, Fj, Jj, p_ee, first_rest, w, Ht_bm, J_star, r_g)
     # subtree centres of mass g_s and inertias about them I_Gs
@@ -66,9 +70,20 @@ def arm_state_jac(
             for l in range(3):
                 IG[s, i, l] = Jj[s, i, l] + Mj[s] * g[s, i] * g[s, l]
             IG[s, i, i] -= Mj[s] * gg
-    v, dg, dc, dk, dp = vecs[0], vecs[1], vecs[2], vecs[3], vecs[4]
-    kxk, a, b, lever, dlever = vecs[5], vecs[6], vecs[7], vecs[8], vecs[9]
-    rel, e, de, dpe_j, drg_j = vecs[10], vecs[11], vecs[12], vecs[13], vecs[14]
+    v, dg, dc, b, dlever = vecs[0], vecs[1], vecs[2], vecs[3], vecs[4]
+    a, e, de, dpe_j, drg_j = vecs[5], vecs[6], vecs[7], vecs[8], vecs[9]
+    dk, dp, tmp = vecs[10], vecs[11], vecs[12]
+    # per column k: I_Gk k_k, the lever k_k x (g_k - p_k), and g_k - r_g
+    Ik, lev, rel = cols[0], cols[1], cols[2]
+    for k in range(7):
+        for i in range(3):
+            acc = 0.0
+            for l in range(3):
+                acc += IG[k, i, l] * k_ax[k, l]
+            Ik[k, i] = acc
+            v[i] = g[k, i] - p[k, i]
+            rel[k, i] = g[k, i] - r_g[i]
+        _cross(k_ax[k], v, lev[k])
     for j in range(7):
         kj = k_ax[j]
         pj = p[j]
@@ -77,78 +92,79 @@ def arm_state_jac(
         _cross(kj, v, dpe_j)
         for i in range(3):
             v[i] = g[j, i] - pj[i]
-        _cross(kj, v, dg)
+        _cross(kj, v, dg)  # ġ_j
         for i in range(3):
             drg_j[i] = Mj[j] * dg[i] / w
             dpe[i, j] = dpe_j[i]
             drg[i, j] = drg_j[i]
-        for k in range(7):
-            s = j if j > k else k
+        # the change of S_j's inertia about the origin, less the parallel-axis part of its
+        # own mass moving with g_j: D_j = [k_j]x I_Gj - I_Gj [k_j]x + M_j (2 (g_j . ġ_j) E -
+        # ġ_j g_jᵀ - g_j ġ_jᵀ), symmetric ([k_j]x I_Gj = X, I_Gj [k_j]x = -Xᵀ)
+        for l in range(3):
+            for i in range(3):
+                v[i] = IG[j, i, l]
+            _cross(kj, v, b)
+            for i in range(3):
+                D[i, l] = b[i]
+        gdg = g[j, 0] * dg[0] + g[j, 1] * dg[1] + g[j, 2] * dg[2]
+        for i in range(3):
+            for l in range(i, 3):
+                val = D[i, l] + D[l, i] - Mj[j] * (dg[i] * g[j, l] + g[j, i] * dg[l])
+                if i == l:
+                    val += 2.0 * Mj[j] * gdg
+                Dsym[i, l] = val
+                Dsym[l, i] = val
+        for k in range(j + 1):  # S_j turns inside S_k: k_k and p_k stay
             kk = k_ax[k]
             Mk = Mj[k]
+            ratio = Mj[j] / Mk
             for i in range(3):
-                v[i] = g[s, i] - pj[i]
-            _cross(kj, v, dg)  # ġ_s
-            if j < k:
-                _cross(kj, kk, dk)
-                for i in range(3):
-                    v[i] = p[k, i] - pj[i]
-                _cross(kj, v, dp)
-            else:
-                for i in range(3):
-                    dk[i] = 0.0
-                    dp[i] = 0.0
-            # centre of mass of S_k and its change: dF_k = M_s ġ_s
-            for i in range(3):
-                dc[i] = Mj[s] * dg[i] / Mk
-            # d(I_Sk) k_k (I_Sk about c_Sk): the moving part's change about the origin,
-            # less the change of M_k (|c|^2 E - c cᵀ) as c_Sk moves
-            for i in range(3):
-                acc = 0.0
-                for l in range(3):
-                    acc += IG[s, i, l] * kk[l]
-                a[i] = acc
-            _cross(kj, a, b)  # k_j x (I_Gs k_k)
-            _cross(kj, kk, kxk)
-            gs_dg = g[s, 0] * dg[0] + g[s, 1] * dg[1] + g[s, 2] * dg[2]
-            gs_k = g[s, 0] * kk[0] + g[s, 1] * kk[1] + g[s, 2] * kk[2]
-            dg_k = dg[0] * kk[0] + dg[1] * kk[1] + dg[2] * kk[2]
+                dc[i] = ratio * dg[i]  # c_Sk moves with S_j's share of its mass
             c_dc = g[k, 0] * dc[0] + g[k, 1] * dc[1] + g[k, 2] * dc[2]
             c_k = g[k, 0] * kk[0] + g[k, 1] * kk[1] + g[k, 2] * kk[2]
             dc_k = dc[0] * kk[0] + dc[1] * kk[1] + dc[2] * kk[2]
-            for i in range(3):
-                acc = b[i]
-                for l in range(3):
-                    acc -= IG[s, i, l] * kxk[l]
-                acc += Mj[s] * (2.0 * gs_dg * kk[i] - dg[i] * gs_k - g[s, i] * dg_k)
-                acc -= Mk * (2.0 * c_dc * kk[i] - dc[i] * c_k - g[k, i] * dc_k)
-                for l in range(3):  # + I_Sk dk
-                    acc += IG[k, i, l] * dk[l]
-                a[i] = acc
+            for i in range(3):  # d(I_Sk) k_k, I_Sk about c_Sk
+                acc = Dsym[i, 0] * kk[0] + Dsym[i, 1] * kk[1] + Dsym[i, 2] * kk[2]
+                a[i] = acc - Mk * (2.0 * c_dc * kk[i] - dc[i] * c_k - g[k, i] * dc_k)
             # M_k (c - r_g) x (k x (c - p_k)), differentiated
+            _cross(kk, dc, dlever)
             for i in range(3):
-                v[i] = g[k, i] - p[k, i]
-            _cross(kk, v, lever)
-            _cross(dk, v, dlever)
-            for i in range(3):
-                v[i] = dc[i] - dp[i]
-            _cross(kk, v, b)
-            for i in range(3):
-                dlever[i] += b[i]
                 v[i] = dc[i] - drg_j[i]
-                rel[i] = g[k, i] - r_g[i]
-            _cross(v, lever, b)
+            _cross(v, lev[k], b)
+            _cross(rel[k], dlever, tmp)
             for i in range(3):
-                a[i] += Mk * b[i]
-            _cross(rel, dlever, b)
-            for i in range(3):
-                dHt[i, k, j] = a[i] + Mk * b[i]
+                dHt[i, k, j] = a[i] + Mk * (b[i] + tmp[i])
             if not with_js:
                 continue
-            # J*[:, k] = k_k x e, e = r_h - p_k - (F_k - M_k p_k) / w
+            # J*[:, k] = k_k x e, e = r_h - p_k - (F_k - M_k p_k) / w: only r_h and F_k move
+            for i in range(3):
+                de[i] = dpe_j[i] - drg_j[i]
+            _cross(kk, de, b)
+            for i in range(3):
+                dJs[i, k, j] = b[i]
+        for k in range(j + 1, 7):  # S_k turns rigidly about k_j through p_j
+            Mk = Mj[k]
+            for i in range(3):
+                v[i] = g[k, i] - pj[i]
+            _cross(kj, v, dc)  # ċ_Sk
+            _cross(kj, Ik[k], a)  # I_Sk k_k turns with it
+            for i in range(3):
+                v[i] = dc[i] - drg_j[i]
+            _cross(v, lev[k], b)
+            _cross(kj, lev[k], dlever)  # so does the lever
+            _cross(rel[k], dlever, tmp)
+            for i in range(3):
+                dHt[i, k, j] = a[i] + Mk * (b[i] + tmp[i])
+            if not with_js:
+                continue
+            kk = k_ax[k]
+            _cross(kj, kk, dk)
+            for i in range(3):
+                v[i] = p[k, i] - pj[i]
+            _cross(kj, v, dp)
             for i in range(3):
                 e[i] = p_ee[i] - p[k, i] - (Fj[k, i] - Mk * p[k, i]) / w
-                de[i] = dpe_j[i] - dp[i] - (Mj[s] * dg[i] - Mk * dp[i]) / w
+                de[i] = dpe_j[i] - dp[i] - Mk * (dc[i] - dp[i]) / w
             _cross(dk, e, a)
             _cross(kk, de, b)
             for i in range(3):
@@ -163,7 +179,8 @@ def jac_workspace():
     return (
         np.zeros((7, 3, 3)), np.zeros((7, 3)), np.zeros((7, 3)), np.zeros((7, 3)),
         np.zeros(7), np.zeros((7, 3)), np.zeros((7, 3, 3)), np.zeros((7, 3)),
-        np.zeros((7, 3, 3)), np.zeros((15, 3)),
+        np.zeros((7, 3, 3)), np.zeros((15, 3)), np.zeros((3, 7, 3)), np.zeros((3, 3)),
+        np.zeros((3, 3)),
     )  # fmt: skip
 
 
