@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from dmc._kernels import _cross, _inv3, arm_assemble, arm_parts
+from dmc._kernels import _cross, arm_assemble, arm_parts, basic_solve, pinv_solve, wheel_rhs
 
 
 @njit(cache=True, nogil=True)
@@ -188,124 +188,58 @@ def jac_workspace():
 def rates_jac(Ht, dHt, Ht_br, u, z, mode, piv, out, Fq, Au, Nz):
     """Eq. (3) as :func:`dmc._kernels.arm_rates` (real) with its derivatives:
     Fq (7,7) = ∂φ̇_m/∂φ_m at fixed rates, Au (7,3) = ∂φ̇_m/∂φ̇_r, Nz (7,7) = ∂φ̇_m/∂ζ̇
-    (P_RNS; zero for the basic solution, mode 1). z is (7,) or empty."""
-    has_z = z.shape[0] == 7
-    rhs = np.zeros(3)
-    for i in range(3):
-        acc = 0.0
-        for j in range(3):
-            acc -= Ht_br[i, j] * u[j]
-        rhs[i] = acc
-    inv = np.zeros((3, 3))
+    (P_RNS; zero for the basic solution, mode 1). z is (7,) or empty. No scratch arrays
+    (this runs at every RK4 stage)."""
+    b0, b1, b2 = wheel_rhs(Ht_br, u)
     if mode == 1:
-        S = np.zeros((3, 3))
-        for i in range(3):
-            for j in range(3):
-                S[i, j] = Ht[i, piv[j]]
-        _inv3(S, inv)
-        x = np.zeros(3)
-        for j in range(3):
-            acc = 0.0
-            for i in range(3):
-                acc += inv[j, i] * rhs[i]
-            x[j] = acc
+        v, x0, x1, x2 = basic_solve(Ht, piv, b0, b1, b2, out)
+        p0, p1, p2 = piv[0], piv[1], piv[2]
         for r in range(7):
-            out[r] = 0.0
             for j in range(7):
                 Fq[r, j] = 0.0
                 Nz[r, j] = 0.0
             for j in range(3):
                 Au[r, j] = 0.0
-        for j in range(3):
-            out[piv[j]] = x[j]
-        dSx = np.zeros(3)
         for jj in range(7):  # d(S^-1 rhs) = -S^-1 dS x
-            for i in range(3):
-                acc = 0.0
-                for m in range(3):
-                    acc += dHt[i, piv[m], jj] * x[m]
-                dSx[i] = acc
-            for m in range(3):
-                acc = 0.0
-                for i in range(3):
-                    acc -= inv[m, i] * dSx[i]
-                Fq[piv[m], jj] = acc
-        for m in range(3):
-            for j in range(3):
-                acc = 0.0
-                for i in range(3):
-                    acc -= inv[m, i] * Ht_br[i, j]
-                Au[piv[m], j] = acc
+            d0 = 0.0 + dHt[0, p0, jj] * x0 + dHt[0, p1, jj] * x1 + dHt[0, p2, jj] * x2
+            d1 = 0.0 + dHt[1, p0, jj] * x0 + dHt[1, p1, jj] * x1 + dHt[1, p2, jj] * x2
+            d2 = 0.0 + dHt[2, p0, jj] * x0 + dHt[2, p1, jj] * x1 + dHt[2, p2, jj] * x2
+            Fq[p0, jj] = 0.0 - v[0] * d0 - v[1] * d1 - v[2] * d2
+            Fq[p1, jj] = 0.0 - v[3] * d0 - v[4] * d1 - v[5] * d2
+            Fq[p2, jj] = 0.0 - v[6] * d0 - v[7] * d1 - v[8] * d2
+        for j in range(3):
+            Au[p0, j] = 0.0 - v[0] * Ht_br[0, j] - v[1] * Ht_br[1, j] - v[2] * Ht_br[2, j]
+            Au[p1, j] = 0.0 - v[3] * Ht_br[0, j] - v[4] * Ht_br[1, j] - v[5] * Ht_br[2, j]
+            Au[p2, j] = 0.0 - v[6] * Ht_br[0, j] - v[7] * Ht_br[1, j] - v[8] * Ht_br[2, j]
         return
-    AAt = np.zeros((3, 3))
-    for i in range(3):
-        for j in range(3):
-            acc = 0.0
-            for k in range(7):
-                acc += Ht[i, k] * Ht[j, k]
-            AAt[i, j] = acc
-    _inv3(AAt, inv)
-    if has_z:  # φ̇_m = z + Aᵀ λ, λ = (A Aᵀ)⁻¹ (rhs - A z)
-        for i in range(3):
-            acc = rhs[i]
-            for k in range(7):
-                acc -= Ht[i, k] * z[k]
-            rhs[i] = acc
-    lam = np.zeros(3)
-    for i in range(3):
-        acc = 0.0
-        for j in range(3):
-            acc += inv[i, j] * rhs[j]
-        lam[i] = acc
-    for k in range(7):
-        acc = z[k] if has_z else 0.0
-        for i in range(3):
-            acc += Ht[i, k] * lam[i]
-        out[k] = acc
-    # dλ = (A Aᵀ)⁻¹ (-dA φ̇_m - A dAᵀλ);  dφ̇_m = dAᵀ λ + Aᵀ dλ
-    rr = np.zeros(3)
-    dAtl = np.zeros(7)
-    dlam = np.zeros(3)
+    # φ̇_m = z + Aᵀ λ, λ = (A Aᵀ)⁻¹ (rhs - A z)
+    v, l0, l1, l2 = pinv_solve(Ht, b0, b1, b2, z, out)
+    # dλ = (A Aᵀ)⁻¹ (-dA φ̇_m - A dAᵀλ);  dφ̇_m = dAᵀ λ + Aᵀ dλ  (dAᵀλ kept in Fq[:, jj])
     for jj in range(7):
         for k in range(7):
-            acc = 0.0
-            for i in range(3):
-                acc += dHt[i, k, jj] * lam[i]
-            dAtl[k] = acc
-        for i in range(3):
-            acc = 0.0
-            for k in range(7):  # dA z + dA Aᵀλ = dA φ̇_m
-                acc -= dHt[i, k, jj] * out[k] + Ht[i, k] * dAtl[k]
-            rr[i] = acc
-        for i in range(3):
-            acc = 0.0
-            for m in range(3):
-                acc += inv[i, m] * rr[m]
-            dlam[i] = acc
+            Fq[k, jj] = 0.0 + dHt[0, k, jj] * l0 + dHt[1, k, jj] * l1 + dHt[2, k, jj] * l2
+        r0 = r1 = r2 = 0.0
+        for k in range(7):  # dA z + dA Aᵀλ = dA φ̇_m
+            r0 -= dHt[0, k, jj] * out[k] + Ht[0, k] * Fq[k, jj]
         for k in range(7):
-            acc = dAtl[k]
-            for i in range(3):
-                acc += Ht[i, k] * dlam[i]
-            Fq[k, jj] = acc
-    # Au = -Aᵀ (A Aᵀ)⁻¹ H̃_br, Nz = E - Aᵀ (A Aᵀ)⁻¹ A
-    G = np.zeros((7, 3))  # Aᵀ (A Aᵀ)⁻¹
+            r1 -= dHt[1, k, jj] * out[k] + Ht[1, k] * Fq[k, jj]
+        for k in range(7):
+            r2 -= dHt[2, k, jj] * out[k] + Ht[2, k] * Fq[k, jj]
+        e0 = 0.0 + v[0] * r0 + v[1] * r1 + v[2] * r2
+        e1 = 0.0 + v[3] * r0 + v[4] * r1 + v[5] * r2
+        e2 = 0.0 + v[6] * r0 + v[7] * r1 + v[8] * r2
+        for k in range(7):
+            Fq[k, jj] = Fq[k, jj] + Ht[0, k] * e0 + Ht[1, k] * e1 + Ht[2, k] * e2
+    # Au = -Aᵀ (A Aᵀ)⁻¹ H̃_br, Nz = E - Aᵀ (A Aᵀ)⁻¹ A; row k of G = Aᵀ (A Aᵀ)⁻¹
     for k in range(7):
-        for m in range(3):
-            acc = 0.0
-            for i in range(3):
-                acc += Ht[i, k] * inv[i, m]
-            G[k, m] = acc
-    for k in range(7):
+        g0 = 0.0 + Ht[0, k] * v[0] + Ht[1, k] * v[3] + Ht[2, k] * v[6]
+        g1 = 0.0 + Ht[0, k] * v[1] + Ht[1, k] * v[4] + Ht[2, k] * v[7]
+        g2 = 0.0 + Ht[0, k] * v[2] + Ht[1, k] * v[5] + Ht[2, k] * v[8]
         for j in range(3):
-            acc = 0.0
-            for m in range(3):
-                acc -= G[k, m] * Ht_br[m, j]
-            Au[k, j] = acc
+            Au[k, j] = 0.0 - g0 * Ht_br[0, j] - g1 * Ht_br[1, j] - g2 * Ht_br[2, j]
         for j in range(7):
             acc = 1.0 if k == j else 0.0
-            for m in range(3):
-                acc -= G[k, m] * Ht[m, j]
-            Nz[k, j] = acc
+            Nz[k, j] = acc - g0 * Ht[0, j] - g1 * Ht[1, j] - g2 * Ht[2, j]
 
 
 @njit(cache=True, nogil=True)

@@ -13,23 +13,6 @@ from numba import njit
 
 
 @njit(cache=True, nogil=True)
-def _rot(axis, angle, out):  # Rodrigues, axis real unit (3,), angle real/complex
-    s = np.sin(angle)
-    c = np.cos(angle)
-    x, y, z = axis[0], axis[1], axis[2]
-    C = 1.0 - c
-    out[0, 0] = c + x * x * C
-    out[0, 1] = x * y * C - z * s
-    out[0, 2] = x * z * C + y * s
-    out[1, 0] = y * x * C + z * s
-    out[1, 1] = c + y * y * C
-    out[1, 2] = y * z * C - x * s
-    out[2, 0] = z * x * C - y * s
-    out[2, 1] = z * y * C + x * s
-    out[2, 2] = c + z * z * C
-
-
-@njit(cache=True, nogil=True)
 def _cross(a, b, out):
     out[0] = a[1] * b[2] - a[2] * b[1]
     out[1] = a[2] * b[0] - a[0] * b[2]
@@ -38,35 +21,39 @@ def _cross(a, b, out):
 
 @njit(cache=True, nogil=True)
 def arm_frames(q, Rpj, ppj, axis, R, p):
-    """Link frames of the serial arm relative to the base frame: R (7, 3, 3), p (7, 3)."""
-    dt = q.dtype
-    Rprev = np.zeros((3, 3), dt)
-    for i in range(3):
-        Rprev[i, i] = 1.0
-    pprev = np.zeros(3, dt)
-    rot = np.zeros((3, 3), dt)
-    Rj = np.zeros((3, 3), dt)
+    """Link frames of the serial arm relative to the base frame: R (7, 3, 3), p (7, 3).
+    R_k = R_(k-1) Rpj_k rot(a_k, q_k), p_k = p_(k-1) + R_(k-1) ppj_k (R_(-1) = E, p_(-1) =
+    0), written into R and p without scratch arrays (this runs at every RK4 stage)."""
+    zero = 0.0 * q[0]
     for k in range(7):
+        if k == 0:
+            for i in range(3):
+                p[0, i] = zero + ppj[0, i]
+                for j in range(3):
+                    R[0, i, j] = zero + Rpj[0, i, j]
+        else:
+            for i in range(3):
+                acc = p[k - 1, i]
+                for j in range(3):
+                    acc += R[k - 1, i, j] * ppj[k, j]
+                p[k, i] = acc
+            for i in range(3):
+                r0, r1, r2 = R[k - 1, i, 0], R[k - 1, i, 1], R[k - 1, i, 2]
+                for j in range(3):
+                    R[k, i, j] = zero + r0 * Rpj[k, 0, j] + r1 * Rpj[k, 1, j] + r2 * Rpj[k, 2, j]
+        # R_k <- R_k rot(a_k, q_k), Rodrigues (axis real unit, angle real/complex)
+        s = np.sin(q[k])
+        c = np.cos(q[k])
+        x, y, z = axis[k, 0], axis[k, 1], axis[k, 2]
+        C = 1.0 - c
+        m00, m01, m02 = c + x * x * C, x * y * C - z * s, x * z * C + y * s
+        m10, m11, m12 = y * x * C + z * s, c + y * y * C, y * z * C - x * s
+        m20, m21, m22 = z * x * C - y * s, z * y * C + x * s, c + z * z * C
         for i in range(3):
-            acc = pprev[i]
-            for j in range(3):
-                acc += Rprev[i, j] * ppj[k, j]
-            p[k, i] = acc
-        for i in range(3):
-            for j in range(3):
-                acc = 0.0 * Rprev[0, 0]
-                for m in range(3):
-                    acc += Rprev[i, m] * Rpj[k, m, j]
-                Rj[i, j] = acc
-        _rot(axis[k], q[k], rot)
-        for i in range(3):
-            for j in range(3):
-                acc = 0.0 * Rprev[0, 0]
-                for m in range(3):
-                    acc += Rj[i, m] * rot[m, j]
-                R[k, i, j] = acc
-        Rprev[:, :] = R[k]
-        pprev[:] = p[k]
+            r0, r1, r2 = R[k, i, 0], R[k, i, 1], R[k, i, 2]
+            R[k, i, 0] = zero + r0 * m00 + r1 * m10 + r2 * m20
+            R[k, i, 1] = zero + r0 * m01 + r1 * m11 + r2 * m21
+            R[k, i, 2] = zero + r0 * m02 + r1 * m12 + r2 * m22
 
 
 @njit(cache=True, nogil=True)
@@ -75,7 +62,6 @@ def arm_parts(q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, R, p, k_ax, c, Mj
     R (7,3,3), p (7,3), joint axes k_ax (7,3), link centres of mass c (7,3), end effector p_ee
     (3,), and over each subtree S_j = {j..6} its mass Mj (7,), first moment Fj (7,3) and
     inertia about the base origin Jj (7,3,3)."""
-    dt = q.dtype
     zero = 0.0 * q[0]
     arm_frames(q, Rpj, ppj, axis, R, p)
     for k in range(7):  # the joint axis is fixed in the child frame: k = R_k a_k
@@ -92,71 +78,58 @@ def arm_parts(q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, R, p, k_ax, c, Mj
         for j in range(3):
             acc += R[6, i, j] * p_ee_off[j]
         p_ee[i] = acc
-    F = np.zeros(3, dt)
-    J = np.zeros((3, 3), dt)
     M = 0.0
-    RI = np.zeros((3, 3), dt)
-    for k in range(6, -1, -1):
+    for k in range(6, -1, -1):  # S_k = {k} + S_(k+1): its sums, from the previous ones
         m = mass[k]
         M += m
         for i in range(3):
-            F[i] += m * c[k, i]
-        for i in range(3):
-            for j in range(3):
-                acc = zero
-                for l in range(3):
-                    acc += R[k, i, l] * inertia[k, l, j]
-                RI[i, j] = acc
+            Fj[k, i] = (zero if k == 6 else Fj[k + 1, i]) + m * c[k, i]
         cc = c[k, 0] * c[k, 0] + c[k, 1] * c[k, 1] + c[k, 2] * c[k, 2]
-        for i in range(3):
+        for i in range(3):  # row i of R_k I_k, then of R_k I_k R_kᵀ
+            a0 = zero + R[k, i, 0] * inertia[k, 0, 0] + R[k, i, 1] * inertia[k, 1, 0]
+            a0 += R[k, i, 2] * inertia[k, 2, 0]
+            a1 = zero + R[k, i, 0] * inertia[k, 0, 1] + R[k, i, 1] * inertia[k, 1, 1]
+            a1 += R[k, i, 2] * inertia[k, 2, 1]
+            a2 = zero + R[k, i, 0] * inertia[k, 0, 2] + R[k, i, 1] * inertia[k, 1, 2]
+            a2 += R[k, i, 2] * inertia[k, 2, 2]
             for j in range(3):
-                acc = zero
-                for l in range(3):
-                    acc += RI[i, l] * R[k, j, l]
-                J[i, j] += acc - m * c[k, i] * c[k, j]
-            J[i, i] += m * cc
+                acc = zero + a0 * R[k, j, 0] + a1 * R[k, j, 1] + a2 * R[k, j, 2]
+                prev = zero if k == 6 else Jj[k + 1, i, j]
+                Jj[k, i, j] = prev + (acc - m * c[k, i] * c[k, j])
+            Jj[k, i, i] += m * cc
         Mj[k] = M
-        Fj[k] = F
-        Jj[k] = J
 
 
 @njit(cache=True, nogil=True)
 def arm_assemble(p, k_ax, Mj, Fj, Jj, p_ee, first_rest, w, Ht_bm, J_star, r_g):
     """H̃_bm (3,7), J* (3,7) and r_g (3,) from the pieces of :func:`arm_parts`."""
-    dt = p.dtype
     zero = 0.0 * p[0, 0]
     for i in range(3):
         r_g[i] = (first_rest[i] + Fj[0, i]) / w
-    cS = np.zeros(3, dt)
-    d = np.zeros(3, dt)
-    lever = np.zeros(3, dt)
-    tmp = np.zeros(3, dt)
     for k in range(7):
         Mk = Mj[k]
-        for i in range(3):
-            cS[i] = Fj[k, i] / Mk
-        ccS = cS[0] * cS[0] + cS[1] * cS[1] + cS[2] * cS[2]
+        k0, k1, k2 = k_ax[k, 0], k_ax[k, 1], k_ax[k, 2]
+        s0, s1, s2 = Fj[k, 0] / Mk, Fj[k, 1] / Mk, Fj[k, 2] / Mk  # c_Sk
+        ccS = s0 * s0 + s1 * s1 + s2 * s2
         # I_S k = J_S k - M (|c|^2 k - c (c.k))
-        ck = cS[0] * k_ax[k, 0] + cS[1] * k_ax[k, 1] + cS[2] * k_ax[k, 2]
+        ck = s0 * k0 + s1 * k1 + s2 * k2
         for i in range(3):
-            acc = zero
-            for j in range(3):
-                acc += Jj[k, i, j] * k_ax[k, j]
-            Ht_bm[i, k] = acc - Mk * (ccS * k_ax[k, i] - cS[i] * ck)
-        for i in range(3):
-            d[i] = cS[i] - p[k, i]
-        _cross(k_ax[k], d, lever)
-        for i in range(3):
-            d[i] = cS[i] - r_g[i]
-        _cross(d, lever, tmp)
-        for i in range(3):
-            Ht_bm[i, k] += Mk * tmp[i]
+            acc = zero + Jj[k, i, 0] * k0 + Jj[k, i, 1] * k1 + Jj[k, i, 2] * k2
+            Ht_bm[i, k] = acc - Mk * (ccS * k_ax[k, i] - Fj[k, i] / Mk * ck)
+        # + M (c - r_g) x (k x (c - p_k))
+        d0, d1, d2 = s0 - p[k, 0], s1 - p[k, 1], s2 - p[k, 2]
+        l0, l1, l2 = k1 * d2 - k2 * d1, k2 * d0 - k0 * d2, k0 * d1 - k1 * d0
+        d0, d1, d2 = s0 - r_g[0], s1 - r_g[1], s2 - r_g[2]
+        Ht_bm[0, k] += Mk * (d1 * l2 - d2 * l1)
+        Ht_bm[1, k] += Mk * (d2 * l0 - d0 * l2)
+        Ht_bm[2, k] += Mk * (d0 * l1 - d1 * l0)
         # J* = J_ee - J_P / w, J_P[:, k] = k x (F_S - M p_k)
-        for i in range(3):
-            d[i] = p_ee[i] - p[k, i] - (Fj[k, i] - Mk * p[k, i]) / w
-        _cross(k_ax[k], d, tmp)
-        for i in range(3):
-            J_star[i, k] = tmp[i]
+        d0 = p_ee[0] - p[k, 0] - (Fj[k, 0] - Mk * p[k, 0]) / w
+        d1 = p_ee[1] - p[k, 1] - (Fj[k, 1] - Mk * p[k, 1]) / w
+        d2 = p_ee[2] - p[k, 2] - (Fj[k, 2] - Mk * p[k, 2]) / w
+        J_star[0, k] = k1 * d2 - k2 * d1
+        J_star[1, k] = k2 * d0 - k0 * d2
+        J_star[2, k] = k0 * d1 - k1 * d0
 
 
 @njit(cache=True, nogil=True)
@@ -212,76 +185,99 @@ def arm_state_batch(Q, Rpj, ppj, axis, mass, com, inertia, p_ee_off, first_rest,
 
 
 @njit(cache=True, nogil=True)
-def _inv3(A, out):
-    a, b, c = A[0, 0], A[0, 1], A[0, 2]
-    d, e, f = A[1, 0], A[1, 1], A[1, 2]
-    g, h, i = A[2, 0], A[2, 1], A[2, 2]
+def _inv3s(a, b, c, d, e, f, g, h, i):
+    """The inverse of [[a, b, c], [d, e, f], [g, h, i]] by cofactors, row-major (9 scalars)."""
     c00 = e * i - f * h
     c01 = f * g - d * i
     c02 = d * h - e * g
     det = a * c00 + b * c01 + c * c02
-    out[0, 0] = c00 / det
-    out[1, 0] = c01 / det
-    out[2, 0] = c02 / det
-    out[0, 1] = (c * h - b * i) / det
-    out[1, 1] = (a * i - c * g) / det
-    out[2, 1] = (b * g - a * h) / det
-    out[0, 2] = (b * f - c * e) / det
-    out[1, 2] = (c * d - a * f) / det
-    out[2, 2] = (a * e - b * d) / det
+    return (
+        c00 / det, (c * h - b * i) / det, (b * f - c * e) / det,
+        c01 / det, (a * i - c * g) / det, (c * d - a * f) / det,
+        c02 / det, (b * g - a * h) / det, (a * e - b * d) / det,
+    )  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def _inv3(A, out):
+    """out (3, 3) = A⁻¹ (3, 3), by :func:`_inv3s`."""
+    v = _inv3s(A[0, 0], A[0, 1], A[0, 2], A[1, 0], A[1, 1], A[1, 2], A[2, 0], A[2, 1], A[2, 2])
+    for r in range(3):
+        for col in range(3):
+            out[r, col] = v[3 * r + col]
+
+
+@njit(cache=True, nogil=True)
+def wheel_rhs(Ht_br, u):
+    """-H̃_br u (3 scalars): eq. (3)'s right-hand side for the wheel rates u (3,)."""
+    zero = 0.0 * Ht_br[0, 0] * u[0]
+    b0 = zero - Ht_br[0, 0] * u[0] - Ht_br[0, 1] * u[1] - Ht_br[0, 2] * u[2]
+    b1 = zero - Ht_br[1, 0] * u[0] - Ht_br[1, 1] * u[1] - Ht_br[1, 2] * u[2]
+    b2 = zero - Ht_br[2, 0] * u[0] - Ht_br[2, 1] * u[1] - Ht_br[2, 2] * u[2]
+    return b0, b1, b2
+
+
+@njit(cache=True, nogil=True)
+def pinv_solve(A, b0, b1, b2, z, out):
+    """out (7,) = z + Aᵀ (A Aᵀ)⁻¹ (b - A z) for A = H̃_bm (3, 7), b (3 scalars), z (7,) or
+    empty (then Aᵀ (A Aᵀ)⁻¹ b: the pseudoinverse). Returns ((A Aᵀ)⁻¹ as 9 scalars, row-major;
+    λ = (A Aᵀ)⁻¹ (b - A z) as 3 scalars)."""
+    zero = 0.0 * A[0, 0]
+    a00 = a01 = a02 = a11 = a12 = a22 = zero  # A Aᵀ (symmetric)
+    for k in range(7):
+        h0, h1, h2 = A[0, k], A[1, k], A[2, k]
+        a00 += h0 * h0
+        a01 += h0 * h1
+        a02 += h0 * h2
+        a11 += h1 * h1
+        a12 += h1 * h2
+        a22 += h2 * h2
+    v = _inv3s(a00, a01, a02, a01, a11, a12, a02, a12, a22)
+    has_z = z.shape[0] == 7
+    if has_z:
+        for k in range(7):
+            b0 -= A[0, k] * z[k]
+        for k in range(7):
+            b1 -= A[1, k] * z[k]
+        for k in range(7):
+            b2 -= A[2, k] * z[k]
+    l0 = zero + v[0] * b0 + v[1] * b1 + v[2] * b2
+    l1 = zero + v[3] * b0 + v[4] * b1 + v[5] * b2
+    l2 = zero + v[6] * b0 + v[7] * b1 + v[8] * b2
+    for k in range(7):
+        acc = z[k] if has_z else zero
+        out[k] = acc + A[0, k] * l0 + A[1, k] * l1 + A[2, k] * l2
+    return v, l0, l1, l2
+
+
+@njit(cache=True, nogil=True)
+def basic_solve(A, piv, b0, b1, b2, out):
+    """out (7,) = the basic solution of A x = b on the joints ``piv`` (3,): S⁻¹ b there, S =
+    A[:, piv], zero elsewhere. Returns (S⁻¹ as 9 scalars, row-major; S⁻¹ b as 3 scalars)."""
+    zero = 0.0 * A[0, 0]
+    p0, p1, p2 = piv[0], piv[1], piv[2]
+    v = _inv3s(
+        A[0, p0], A[0, p1], A[0, p2], A[1, p0], A[1, p1], A[1, p2], A[2, p0], A[2, p1], A[2, p2]
+    )
+    for j in range(7):
+        out[j] = 0.0
+    x0 = zero + v[0] * b0 + v[1] * b1 + v[2] * b2
+    x1 = zero + v[3] * b0 + v[4] * b1 + v[5] * b2
+    x2 = zero + v[6] * b0 + v[7] * b1 + v[8] * b2
+    out[p0], out[p1], out[p2] = x0, x1, x2
+    return v, x0, x1, x2
 
 
 @njit(cache=True, nogil=True)
 def arm_rates(Ht_bm, Ht_br, u, z, mode, piv, out):
     """Eq. (3) for one configuration. mode 0: pseudoinverse (+ P_RNS z if z is non-empty),
-    mode 1: basic solution on joints ``piv``; result in ``out`` (7,)."""
-    dt = Ht_bm.dtype
-    rhs = np.zeros(3, dt)
-    for i in range(3):
-        acc = 0.0 * Ht_bm[0, 0]
-        for j in range(3):
-            acc -= Ht_br[i, j] * u[j]
-        rhs[i] = acc
-    inv = np.zeros((3, 3), dt)
+    mode 1: basic solution on joints ``piv``; result in ``out`` (7,). No scratch arrays (this
+    runs at every RK4 stage)."""
+    b0, b1, b2 = wheel_rhs(Ht_br, u)
     if mode == 1:
-        S = np.zeros((3, 3), dt)
-        for i in range(3):
-            for j in range(3):
-                S[i, j] = Ht_bm[i, piv[j]]
-        _inv3(S, inv)
-        for j in range(7):
-            out[j] = 0.0
-        for j in range(3):
-            acc = 0.0 * Ht_bm[0, 0]
-            for i in range(3):
-                acc += inv[j, i] * rhs[i]
-            out[piv[j]] = acc
-        return
-    AAt = np.zeros((3, 3), dt)
-    for i in range(3):
-        for j in range(3):
-            acc = 0.0 * Ht_bm[0, 0]
-            for k in range(7):
-                acc += Ht_bm[i, k] * Ht_bm[j, k]
-            AAt[i, j] = acc
-    _inv3(AAt, inv)
-    lam = np.zeros(3, dt)
-    if z.shape[0] == 7:  # dq = A^+ rhs + z - A^+ A z = z + A^T inv (rhs - A z)
-        for i in range(3):
-            acc = rhs[i]
-            for k in range(7):
-                acc -= Ht_bm[i, k] * z[k]
-            rhs[i] = acc
-    for i in range(3):
-        acc = 0.0 * Ht_bm[0, 0]
-        for j in range(3):
-            acc += inv[i, j] * rhs[j]
-        lam[i] = acc
-    for k in range(7):
-        acc = z[k] if z.shape[0] == 7 else 0.0 * Ht_bm[0, 0]
-        for i in range(3):
-            acc += Ht_bm[i, k] * lam[i]
-        out[k] = acc
+        basic_solve(Ht_bm, piv, b0, b1, b2, out)
+    else:
+        pinv_solve(Ht_bm, b0, b1, b2, z, out)
 
 
 @njit(cache=True, nogil=True)
