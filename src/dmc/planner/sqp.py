@@ -262,7 +262,8 @@ def run_sqp(
         if nit > maxiter:
             status = 9
             break
-        step = _search_direction(B, g, A, c, meq, lo - x, hi - x)
+        first = _first_rows(A, c, meq)  # the QPs at this iterate start from the same rows
+        step = _search_direction(B, g, A, c, meq, lo - x, hi - x, first)
         if isinstance(step, int):
             # the relaxed QP always has d = 0, ξ = 1: a failure is B's conditioning (its
             # curvatures can span 16 decades), so try again from the identity
@@ -279,7 +280,7 @@ def run_sqp(
             # the first consistent QP after relaxed ones: B learnt the relaxed problem's
             # curvature, with its steps scaled by 1 - ξ; start the consistent phase afresh
             relaxed, B = False, np.eye(n)
-            step = _search_direction(B, g, A, c, meq, lo - x, hi - x)
+            step = _search_direction(B, g, A, c, meq, lo - x, hi - x, first)
             if isinstance(step, int):
                 status = step
                 break
@@ -287,7 +288,7 @@ def run_sqp(
         if h4 == 1.0 and float(np.abs(s).max()) > radius:
             # longer than the last step the line search took: the same QP within that radius
             boxed = _search_direction(
-                B, g, A, c, meq, np.maximum(lo - x, -radius), np.minimum(hi - x, radius)
+                B, g, A, c, meq, np.maximum(lo - x, -radius), np.minimum(hi - x, radius), first
             )
             if not isinstance(boxed, int) and boxed[2] == 1.0:
                 s, lam, h4 = boxed
@@ -594,20 +595,30 @@ def _bfgs(B: Array, s: Array, y: Array, skip_negative: bool) -> Array | None:
 
 
 def _search_direction(
-    B: Array, g: Array, A: Array, c: Array, meq: int, d_lo: Array, d_hi: Array
+    B: Array,
+    g: Array,
+    A: Array,
+    c: Array,
+    meq: int,
+    d_lo: Array,
+    d_hi: Array,
+    first: NDArray[np.intp] | None = None,
 ) -> tuple[Array, Array, float] | int:
     """The QP step: (d (n,), the rows' multipliers λ (m,), 1 - ξ), with B d + g = Aᵀ λ
     over the rows and bounds that bind and λ_j >= 0 for the inequalities (SLSQP's signs);
     or the exit status when there is none: 4 if even the relaxed QP is infeasible, 3 if DAQP
-    stopped for another reason."""
+    stopped for another reason. ``first``: :func:`_first_rows` of (A, c, meq), if known.
+    The relaxed QP starts from the rows the consistent one ended with (they include every
+    row whose linearization it found inconsistent), each retry from the last one's."""
     n, m = len(g), len(c)
     sense = np.full(n + m, _INEQ, dtype=np.int32)
     sense[n : n + meq] = _EQ
     upper = np.concatenate([d_hi, -c])
     upper[n + meq :] = INF
     lower = np.concatenate([d_lo, -c])
-    first = _first_rows(A, c, meq)
-    d, flag, lam = _working_set_qp(B, np.ascontiguousarray(g), A, upper, lower, sense, first)
+    if first is None:
+        first = _first_rows(A, c, meq)
+    d, flag, lam, rows = _working_set_qp(B, np.ascontiguousarray(g), A, upper, lower, sense, first)
     if flag in _OPTIMAL:
         return d, -lam, 1.0
     if flag != _INFEASIBLE:
@@ -624,7 +635,7 @@ def _search_direction(
     curv = XI_CURVATURE
     for _ in range(MAX_INCONSISTENT + 1):
         Ba[n, n] = curv
-        da, flag, lam = _working_set_qp(Ba, ga, Aa, upper_a, lower_a, sense_a, first)
+        da, flag, lam, rows = _working_set_qp(Ba, ga, Aa, upper_a, lower_a, sense_a, rows)
         if flag in _OPTIMAL:
             return da[:n], -lam, 1.0 - float(da[n])
         if flag != _INFEASIBLE:
@@ -640,7 +651,8 @@ def _first_rows(A: Array, c: Array, meq: int) -> NDArray[np.intp]:
     m = len(c)
     if m <= 2 * WORKING_ROWS + meq:
         return np.arange(m)
-    dist = c[meq:] / np.maximum(np.linalg.norm(A[meq:], axis=1), 1e-300)
+    Ai = A[meq:]
+    dist = c[meq:] / np.maximum(np.sqrt(np.einsum("ij,ij->i", Ai, Ai)), 1e-300)
     near = np.argpartition(dist, WORKING_ROWS)[:WORKING_ROWS]
     keep = np.zeros(m - meq, dtype=bool)
     keep[near] = True
@@ -656,13 +668,13 @@ def _working_set_qp(
     lower: Array,
     sense: NDArray[np.int32],
     rows: NDArray[np.intp],
-) -> tuple[Array, int, Array]:
+) -> tuple[Array, int, Array, NDArray[np.intp]]:
     """DAQP on min ½ dᵀ H d + fᵀ d, lower <= (d, A d) <= upper (the first len(f) entries of
     the bounds are d's own), solved over a working set of A's rows: first ``rows``, then
     every row the step breaks added, until the step keeps them all. The QP is convex, so a
     step that keeps the rows left out is the QP's own solution (their multipliers 0), and a
     working set with no solution means the QP has none. Returns (d, DAQP's exit flag, the
-    multipliers of A's rows in DAQP's signs (m,))."""
+    multipliers of A's rows in DAQP's signs (m,), the working set's rows at the end)."""
     n, m = len(f), A.shape[0]
     lam = np.zeros(m)
     while True:
@@ -680,7 +692,7 @@ def _working_set_qp(
             broken[rows] = False
         if not broken.any():
             lam[rows] = np.asarray(info["lam"])[n:]
-            return d, int(flag), lam
+            return d, int(flag), lam, rows
         rows = np.union1d(rows, np.flatnonzero(broken))
 
 
