@@ -35,6 +35,7 @@ from contextlib import contextmanager
 from typing import Any, NamedTuple
 
 import numpy as np
+from machine_speed import line as machine_speed
 
 from dmc import PAPER_SCENARIO, ChaserModel, DmcError, plan
 from dmc.chaser_variants import (
@@ -75,6 +76,7 @@ def main() -> None:
     if a.blind:
         robots = [(name, m, s.with_(avoid_collisions=False)) for name, m, s in robots]
     plan(ChaserModel.from_urdf(), PAPER_SCENARIO)  # load the compiled kernels once
+    print(machine_speed("before"), flush=True)
     rng = np.random.default_rng(0)
     print(
         "cold / warm medians [s] (iterations); '-': no feasible plan (reason below)"
@@ -116,6 +118,7 @@ def main() -> None:
         _c3_targets(robots[1:], a.repeats)
     if a.warm_moves:
         _warm_moves(robots, [c for c in a.cases if c in ("C1", "C2")], a.warm_moves, a.seed)
+    print(machine_speed("after"))
 
 
 def _moved(s, offset) -> tuple[float, float, float]:

@@ -17,6 +17,7 @@ import statistics
 import time
 
 import numpy as np
+from machine_speed import line as machine_speed
 
 from dmc import PAPER_SCENARIO, ChaserModel, InfeasiblePlanError, plan
 
@@ -44,6 +45,7 @@ def main() -> None:
     }
     model = ChaserModel.from_urdf()
     plan(model, PAPER_SCENARIO)  # compile / load the numba kernels once
+    print(machine_speed("before"), flush=True)
     rng = np.random.default_rng(0)
     print(
         f"paper scenario, t_f = {PAPER_SCENARIO.t_f:g} s, {PAPER_SCENARIO.n_samples} samples, "
@@ -81,6 +83,7 @@ def main() -> None:
             f"   (target moved by up to 2 cm along each axis; {failed} of {a.repeats} found no "
             "feasible plan)"
         )
+    print(machine_speed("after"))
 
 
 if __name__ == "__main__":
