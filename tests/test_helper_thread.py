@@ -4,6 +4,7 @@ thread, and never a wait on a busy helper."""
 from __future__ import annotations
 
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -74,3 +75,31 @@ def test_a_failing_half_waits_for_the_other_and_frees_the_helper(monkeypatch):
         _helper_thread.both(first, second)
     assert done.is_set()  # the helper's half had finished before the error came out
     assert not _helper_thread._LOCK.locked()
+
+
+def test_split_covers_the_range_in_order_and_gives_a_slower_helper_less(monkeypatch):
+    """``split`` hands [0, k) to this thread and [k, n) to the helper, in order; when the
+    helper takes longer per item, its share of the next calls shrinks (within SHARE_RANGE)
+    until the two finish together."""
+    monkeypatch.setattr(_helper_thread, "_SHARED", True)
+    monkeypatch.setattr(_helper_thread, "_SHARE", {})
+    here = threading.get_ident()
+
+    def work(lo, hi):  # 0.1 ms per item here, 0.3 ms on the helper
+        time.sleep((hi - lo) * (1e-4 if threading.get_ident() == here else 3e-4))
+        return list(range(lo, hi))
+
+    shares = []
+    for _ in range(6):
+        pieces = _helper_thread.split("test", 40, work)
+        assert pieces[0] + pieces[1] == list(range(40)) and len(pieces[0]) >= 1
+        shares.append(_helper_thread._SHARE["test"])
+    lo, hi = _helper_thread.SHARE_RANGE
+    assert all(lo <= s <= hi for s in shares)
+    assert shares[-1] < 0.35  # a quarter of the items would balance the two exactly
+    assert _helper_thread.split("test", 1, work) == [[0]]
+    with _helper_thread.serial():  # one thread: both pieces here, nothing learnt
+        before = _helper_thread._SHARE["test"]
+        first, second = _helper_thread.split("test", 40, work)
+        assert first + second == list(range(40))
+        assert _helper_thread._SHARE["test"] == before

@@ -366,8 +366,10 @@ def sphere_distances(
     n = len(items)
     if n < SHARED_ITEMS:
         D, G = part(0, n)
-    else:  # the items are independent: half of them on the helper thread
-        (D1, G1), (D2, G2) = _helper_thread.both(lambda: part(0, n // 2), lambda: part(n // 2, n))
+    else:  # the items are independent: a share of them on the helper thread
+        (D1, G1), (D2, G2) = _helper_thread.split(
+            "clearances with gradients" if gradient else "clearances", n, part
+        )
         D, G = np.concatenate([D1, D2]), np.vstack([G1, G2])
     return D, G if gradient else None
 

@@ -788,8 +788,7 @@ class Problem:
                 Ys, U, Z, lo, hi, mode, piv, *consts, Fq, Au, Nz, *node
             )
 
-        mid = len(Ys) // 2
-        _helper_thread.both(lambda: rows(0, mid), lambda: rows(mid, len(Ys)))
+        _helper_thread.split("stage derivatives", len(Ys), rows)
         S = _derivative_kernels.stage_sensitivities(
             Fq, Au, Nz, np.ascontiguousarray(Bst[:, 1:]), SCALE["wheel"], SCALE["zeta"],
             np.diff(t), has_z,
