@@ -104,6 +104,26 @@ DENSE = 10
 MEMO_SIZE = 9  # evaluations (and decoded motions) a problem keeps, the newest
 
 
+class RK4Grid(NamedTuple):
+    """The constants of RK4 on a grid t (N + 1,) [s] (:meth:`Problem._rk4_grid`).
+
+    Attributes:
+        h: (N,) [s] the steps.
+        B_stage: (4N, M) the rate basis at the RK4 stage times; B_stage_free: (4N, M - 1)
+            its free columns (contiguous).
+        B_node: (N + 1, M) the basis at the nodes t; B_node_free: (N + 1, M - 1) its free
+            columns (contiguous).
+        weights: (N + 1,) [s] the trapezoid rule's weights on t.
+    """
+
+    h: Array
+    B_stage: Array
+    B_stage_free: Array
+    B_node: Array
+    B_node_free: Array
+    weights: Array
+
+
 class Evaluation(NamedTuple):
     """Objective and constraints at one x (and their Jacobians when asked).
 
@@ -200,7 +220,24 @@ class Problem:
     def v_capture(self) -> Array:
         """(3,) [m/s] the end-effector velocity eq. (6) asks for at t_f: the grasp point's
         velocity plus ``v_final`` (exactly ``v_final`` for a still target)."""
-        return self.motion.capture_velocity(self.scenario.v_final)
+        key = ("v_capture", tuple(self.scenario.v_final))
+        if key not in self._basis_memo:
+            self._basis_memo[key] = self.motion.capture_velocity(self.scenario.v_final)
+        return self._basis_memo[key]
+
+    @property
+    def arm_limits(self) -> tuple[Array, Array, Array]:
+        """(lower, upper) [rad] (7,) the joint limits the rows keep (JOINT_MARGIN inside the
+        URDF's), and the arm rates' limit [rad/s] (7,) they keep (INNER of the URDF's)."""
+        key = ("arm limits",)
+        if key not in self._basis_memo:
+            m = self.model
+            self._basis_memo[key] = (
+                m.q_lower[m.arm] + JOINT_MARGIN,
+                m.q_upper[m.arm] - JOINT_MARGIN,
+                m.dq_max[m.arm] * INNER,
+            )
+        return self._basis_memo[key]
 
     def target_poses(self, t: ArrayLike) -> tuple[Array, Array]:
         """(R (N, 3, 3), p (N, 3) [m]) of the target frame at times t (N,) [s] (cached)."""
@@ -236,6 +273,24 @@ class Problem:
     def _basis_at(self, t: Array) -> tuple[Array, Array]:
         """(B(t), A(t)) of the rate basis at times t (``RateBasis.design``: once per grid)."""
         return self.basis.design(t)
+
+    def _rk4_grid(self, t: Array) -> RK4Grid:
+        """The constants of RK4 on grid t (N + 1,) [s] (kept for the grid object: the hot paths
+        ask for the optimizer's and output grids at every evaluation)."""
+        key = ("rk4 grid", id(t))
+        hit = self._basis_memo.get(key)
+        if hit is None or hit[0] is not t:
+            h = np.diff(t)
+            B_st = self._basis_at(_stage_times(t))[0]
+            B_t = self._basis_at(t)[0]
+            wts = np.concatenate([[0.0], h]) / 2 + np.concatenate([h, [0.0]]) / 2
+            grid = RK4Grid(
+                h, B_st, np.ascontiguousarray(B_st[:, 1:]), B_t,
+                np.ascontiguousarray(B_t[:, 1:]), wts,
+            )  # fmt: skip
+            hit = (t, grid)
+            self._basis_memo[key] = hit
+        return hit[1]
 
     # -- layout of x ---------------------------------------------------------------------
     @property
@@ -331,19 +386,12 @@ class Problem:
         ev = ev._replace(limits=ev.ineq)
         if self.eq_bias is not None:
             ev = ev._replace(eq=ev.eq + self.eq_bias)
-        if self.limit_rows is not None:
-            keep = self.limit_rows
-            ev = ev._replace(
-                ineq=ev.ineq[keep], d_ineq=None if ev.d_ineq is None else ev.d_ineq[keep]
-            )
+        keep = self.limit_rows
         c_val, c_jac = self.clearance_rows(q, jacobian, dqdx)
+        ineq = ev.ineq if keep is None else ev.ineq[keep]
         if len(c_val):
-            ev = ev._replace(
-                ineq=np.concatenate([ev.ineq, c_val]),
-                d_ineq=None
-                if ev.d_ineq is None or c_jac is None
-                else np.vstack([ev.d_ineq, c_jac]),
-            )
+            ineq = np.concatenate([ineq, c_val])
+        ev = ev._replace(ineq=ineq, d_ineq=_kept_rows(ev.d_ineq, keep, c_jac))
         free = self.free
         if free is not None and len(x_var) == len(free) and ev.d_objective is not None:
             assert ev.d_eq is not None and ev.d_ineq is not None
@@ -581,7 +629,7 @@ class Problem:
             q, K, dq, _ = self._opt_rollout(X, blocks)
             u_out = np.einsum("nm,bmj->bnj", self._basis_at(self.t)[0], blocks[0])
             tau = model.wheel_spin_inertia * np.diff(u_out, axis=1) / s.dt
-            rate = dq[:, 1:] / (model.dq_max[model.arm] * INNER)
+            rate = dq[:, 1:] / self.arm_limits[2]
         v = np.einsum("bnij,bnj->bni", K.J_star, dq)
         speed = np.sqrt(np.sum(v * v, axis=-1) + EPS_SPEED**2)
         obj = np.trapezoid(speed, t, axis=-1)
@@ -593,8 +641,7 @@ class Problem:
             eq = np.concatenate([eq, self.capture_rows(q[:, -1], dq[:, -1])[0]], axis=-1)
         B = X.shape[0]
         tau_n = tau.reshape(B, -1) / (s.tau_max * INNER)
-        lo = model.q_lower[model.arm] + JOINT_MARGIN
-        hi = model.q_upper[model.arm] - JOINT_MARGIN
+        lo, hi, _ = self.arm_limits
         rate = rate.reshape(B, -1)
         parts = [
             1.0 - tau_n,
@@ -647,8 +694,7 @@ class Problem:
         tau_lim = s.tau_max * INNER
         tau = Isp * np.diff(u, axis=0) / s.dt / tau_lim
         Jtau = (Isp[None, :, None] * (Ju[1:] - Ju[:-1]) / s.dt / tau_lim).reshape(-1, self.nx)
-        lo = model.q_lower[model.arm] + JOINT_MARGIN
-        hi = model.q_upper[model.arm] - JOINT_MARGIN
+        lo, hi, _ = self.arm_limits
         Jq = self._c1_angle_jacobian()  # constant: the angles are linear in x
         ineq = [1 - tau.ravel(), 1 + tau.ravel(), (q - lo).ravel(), (hi - q).ravel()]
         d_ineq = [-Jtau, Jtau, Jq, -Jq]
@@ -684,7 +730,8 @@ class Problem:
         # the angles, their sensitivities, and the kinematics with their angle derivatives
         # at the nodes (the samples)
         q, S, Ht_bm, J_star, dHt, dJs, rel, drel = self._rollout_sens(x, blocks)
-        B_t = self._basis_at(t)[0]
+        grid = self._rk4_grid(t)
+        B_t = grid.B_node
         u = B_t @ blocks[0]
         z = B_t @ blocks[1] if self.case == "C4" else None
         consts = kernel_constants(model)
@@ -698,9 +745,8 @@ class Problem:
             mode,
             piv,
         )
-        wts = np.concatenate([[0.0], np.diff(t)]) / 2 + np.concatenate([np.diff(t), [0.0]]) / 2
         Ddq, v, obj, d_obj, Dv_last = _derivative_kernels.wheel_chain_rule(
-            J_star, dJs, dq, Ddq_q, A, Pn, np.ascontiguousarray(B_t[:, 1:]), S, wts, EPS_SPEED,
+            J_star, dJs, dq, Ddq_q, A, Pn, grid.B_node_free, S, grid.weights, EPS_SPEED,
             SCALE["wheel"], SCALE["zeta"], self.case == "C4",
         )  # fmt: skip
         p_f = rel[-1] + self.r_g0  # eq. (5): the centre of mass stays at r_g0
@@ -717,16 +763,16 @@ class Problem:
         u_out = B_out @ blocks[0][1:]
         tau = (Isp * np.diff(u_out, axis=0) / s.dt / tau_lim).ravel()
         Jtau = self._torque_jacobian()  # constant: the torques are linear in x
-        lo = model.q_lower[model.arm] + JOINT_MARGIN
-        hi = model.q_upper[model.arm] - JOINT_MARGIN
-        r_lim = model.dq_max[model.arm] * INNER
+        lo, hi, r_lim = self.arm_limits
         rate = (dq[1:] / r_lim).ravel()
         Jrate = (Ddq[1:] / r_lim[None, :, None]).reshape(-1, self.nx)
         Jq = S.reshape(-1, self.nx)
         ineq = np.concatenate(
             [1 - tau, 1 + tau, (q - lo).ravel(), (hi - q).ravel(), 1 - rate, 1 + rate]
         )
-        d_ineq = np.vstack([-Jtau, Jtau, Jq, -Jq, -Jrate, Jrate])
+        d_ineq = _signed_rows(
+            [(Jtau, -1.0), (Jtau, 1.0), (Jq, 1.0), (Jq, -1.0), (Jrate, -1.0), (Jrate, 1.0)]
+        )
         if self.pivots is not None:  # C3: clear of the basic solution's singularities
             cols = list(self.pivots)
             ratio = self.basic_det_ratio(Ht_bm[1:])
@@ -768,7 +814,8 @@ class Problem:
         t = self.t_opt
         q, _, _, Ys = self._opt_rollout(x[None, :], [C[None] for C in blocks])
         Ys = Ys[0]
-        Bst = self._basis_at(_stage_times(t))[0]
+        grid = self._rk4_grid(t)
+        Bst = grid.B_stage
         U = np.ascontiguousarray(Bst @ blocks[0])
         has_z = self.case == "C4"
         Z = np.ascontiguousarray(Bst @ blocks[1]) if has_z else np.zeros((0, 7))
@@ -790,8 +837,7 @@ class Problem:
 
         _helper_thread.split("stage derivatives", len(Ys), rows)
         S = _derivative_kernels.stage_sensitivities(
-            Fq, Au, Nz, np.ascontiguousarray(Bst[:, 1:]), SCALE["wheel"], SCALE["zeta"],
-            np.diff(t), has_z,
+            Fq, Au, Nz, grid.B_stage_free, SCALE["wheel"], SCALE["zeta"], grid.h, has_z,
         )  # fmt: skip
         return (q[0], S, *node)
 
@@ -806,8 +852,8 @@ class Problem:
         profiles, ``dmc_kinematics`` there (each RK4 step evaluates it at its node), the
         arm rates φ̇_m there (B, len(t), 7), eq. (3) at the nodes, and the angles at every
         RK4 stage (B, 4 len(t) - 3, 7) (``_kernels.rollout_wheels``)."""
-        stage_t = _stage_times(t)
-        Bst = self._basis_at(stage_t)[0]
+        grid = self._rk4_grid(t)
+        Bst = grid.B_stage
         U = np.ascontiguousarray(np.einsum("nm,bmj->bnj", Bst, blocks[0]))
         if self.case == "C4":
             Z = np.ascontiguousarray(np.einsum("nm,bmj->bnj", Bst, blocks[1]))
@@ -817,7 +863,7 @@ class Problem:
         q0 = np.asarray(self.scenario.q0_arm, dtype=U.dtype)
         consts = kernel_constants(self.model)
         Q, Ht_bm, J_star, p_ee, r_g, dQ, Ys = _kernels.rollout_wheels(
-            q0, U, Z, np.diff(t), mode, piv, *consts
+            q0, U, Z, grid.h, mode, piv, *consts
         )
         Ht_br = np.broadcast_to(consts[0], (*Q.shape[:-1], 3, 3))
         return Q, DmcKinematics(Ht_bm, Ht_br, J_star, p_ee, r_g), dQ, Ys
@@ -880,6 +926,42 @@ class Problem:
     def rate_functions(self, x: Array) -> list:
         """The rate profiles of x as functions of time [s] -> (width,) [rad/s]."""
         return [_profile_fn(self.basis, C) for C in self._blocks(x)]
+
+
+def _signed_rows(blocks: list[tuple[Array, float]]) -> Array:
+    """np.vstack of the blocks (each (r_i, nx), times its sign ±1), written into one array
+    (no negated copies)."""
+    out = np.empty((sum(len(b) for b, _ in blocks), blocks[0][0].shape[1]))
+    i = 0
+    for b, sign in blocks:
+        if sign < 0:
+            np.negative(b, out=out[i : i + len(b)])
+        else:
+            out[i : i + len(b)] = b
+        i += len(b)
+    return out
+
+
+def _kept_rows(d_limits: Array | None, keep: Array | None, d_clear: Array | None) -> Array | None:
+    """The inequality rows' Jacobian: the limit rows ``d_limits`` (L, nx) (only those
+    ``keep`` selects, a mask (L,) or indices, if given), then the clearance rows ``d_clear``
+    (C, nx), in one array (each row copied once: the Jacobian has thousands of rows)."""
+    if d_limits is None:
+        return None
+    extra = 0 if d_clear is None else len(d_clear)
+    if keep is None and not extra:
+        return d_limits
+    if keep is not None and keep.dtype == bool:
+        keep = np.flatnonzero(keep)
+    n_lim = len(d_limits) if keep is None else len(keep)
+    out = np.empty((n_lim + extra, d_limits.shape[1]))
+    if keep is None:
+        out[:n_lim] = d_limits
+    else:
+        np.take(d_limits, keep, axis=0, out=out[:n_lim])
+    if extra:
+        out[n_lim:] = d_clear
+    return out
 
 
 def _cumtrapz(f: Array, t: Array) -> Array:
