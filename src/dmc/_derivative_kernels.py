@@ -17,8 +17,8 @@ p_k)) and J*[:, k] = k_k x (r_h - p_k - (F_k - M_k p_k) / w) with these gives �
 cancel and ∂H̃_bm[:, k]/∂φ_j = k_j x (I_Sk k_k) + M_k ((ċ_Sk - ṙ_g) x l_k + (c_Sk - r_g) x
 (k_j x l_k)), l_k = k_k x (c_Sk - p_k); for k <= j the change of S_j's inertia about the
 origin is one symmetric 3 x 3 matrix per j. Eq. (3) is then differentiated through its
-3 x 3 inverse. The tests compare every output with complex steps of the numpy reference
-(:func:`dmc.momentum.dmc_kinematics`) and with finite differences.
+3 x 3 inverse. The tests compare the kinematics' derivatives with complex steps of the numpy
+reference (:func:`dmc.momentum.dmc_kinematics`), and every output with finite differences.
 
 Derivative arrays put the angle index last: dHt[i, k, j] = ∂H̃_bm[i, k]/∂φ_j.
 """
@@ -175,11 +175,12 @@ def arm_state_jac(
 def jac_workspace():
     """Scratch space of :func:`arm_state_jac` (allocated once per batch or rollout): link
     frames, axes, centres of mass, subtree masses, moments, inertias, subtree centres and
-    inertias about them, and fifteen 3-vectors."""
+    inertias about them, thirteen 3-vectors, three per-column (7, 3) vectors (I_Gk k_k, the
+    levers, g_k - r_g) and two 3 x 3 matrices (S_j's inertia change, and it made symmetric)."""
     return (
         np.zeros((7, 3, 3)), np.zeros((7, 3)), np.zeros((7, 3)), np.zeros((7, 3)),
         np.zeros(7), np.zeros((7, 3)), np.zeros((7, 3, 3)), np.zeros((7, 3)),
-        np.zeros((7, 3, 3)), np.zeros((15, 3)), np.zeros((3, 7, 3)), np.zeros((3, 3)),
+        np.zeros((7, 3, 3)), np.zeros((13, 3)), np.zeros((3, 7, 3)), np.zeros((3, 3)),
         np.zeros((3, 3)),
     )  # fmt: skip
 

@@ -199,15 +199,6 @@ def _inv3s(a, b, c, d, e, f, g, h, i):
 
 
 @njit(cache=True, nogil=True)
-def _inv3(A, out):
-    """out (3, 3) = A⁻¹ (3, 3), by :func:`_inv3s`."""
-    v = _inv3s(A[0, 0], A[0, 1], A[0, 2], A[1, 0], A[1, 1], A[1, 2], A[2, 0], A[2, 1], A[2, 2])
-    for r in range(3):
-        for col in range(3):
-            out[r, col] = v[3 * r + col]
-
-
-@njit(cache=True, nogil=True)
 def wheel_rhs(Ht_br, u):
     """-H̃_br u (3 scalars): eq. (3)'s right-hand side for the wheel rates u (3,)."""
     zero = 0.0 * Ht_br[0, 0] * u[0]

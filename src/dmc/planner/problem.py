@@ -232,11 +232,14 @@ class Problem:
         key = ("arm limits",)
         if key not in self._basis_memo:
             m = self.model
-            self._basis_memo[key] = (
+            limits = (
                 m.q_lower[m.arm] + JOINT_MARGIN,
                 m.q_upper[m.arm] - JOINT_MARGIN,
                 m.dq_max[m.arm] * INNER,
             )
+            for a in limits:
+                a.flags.writeable = False
+            self._basis_memo[key] = limits
         return self._basis_memo[key]
 
     def target_poses(self, t: ArrayLike) -> tuple[Array, Array]:
@@ -288,6 +291,8 @@ class Problem:
                 h, B_st, np.ascontiguousarray(B_st[:, 1:]), B_t,
                 np.ascontiguousarray(B_t[:, 1:]), wts,
             )  # fmt: skip
+            for a in grid:
+                a.flags.writeable = False  # shared by every evaluation of the problem
             hit = (t, grid)
             self._basis_memo[key] = hit
         return hit[1]
