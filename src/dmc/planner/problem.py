@@ -274,7 +274,16 @@ class Problem:
         return rows, np.vstack([Bm @ Da, Dw * ANG_SCALE])
 
     def _basis_at(self, t: Array) -> tuple[Array, Array]:
-        """(B(t), A(t)) of the rate basis at times t (``RateBasis.design``: once per grid)."""
+        """(B(t), A(t)) of the rate basis at times t (``RateBasis.design``: once per grid). The
+        problem's own grids (``t``, ``t_opt``) are looked up by identity, without hashing them:
+        every evaluation asks for them."""
+        if t is self.t or t is self.t_opt:
+            key = ("basis", id(t))
+            hit = self._basis_memo.get(key)
+            if hit is None or hit[0] is not t:
+                hit = (t, self.basis.design(t))
+                self._basis_memo[key] = hit
+            return hit[1]
         return self.basis.design(t)
 
     def _rk4_grid(self, t: Array) -> RK4Grid:
@@ -702,14 +711,14 @@ class Problem:
         lo, hi, _ = self.arm_limits
         Jq = self._c1_angle_jacobian()  # constant: the angles are linear in x
         ineq = [1 - tau.ravel(), 1 + tau.ravel(), (q - lo).ravel(), (hi - q).ravel()]
-        d_ineq = [-Jtau, Jtau, Jq, -Jq]
+        d_ineq = [(Jtau, -1.0), (Jtau, 1.0), (Jq, 1.0), (Jq, -1.0)]
         if self.wheel_speed_rows:
             u_max = model.dq_max[model.wheels] * INNER
             rate = (u[1:] / u_max).ravel()
             Jrate = (Ju[1:] / u_max[None, :, None]).reshape(-1, self.nx)
             ineq += [1 - rate, 1 + rate]
-            d_ineq += [-Jrate, Jrate]
-        return Evaluation(obj, eq, np.concatenate(ineq), d_obj, d_eq, np.vstack(d_ineq))
+            d_ineq += [(Jrate, -1.0), (Jrate, 1.0)]
+        return Evaluation(obj, eq, np.concatenate(ineq), d_obj, d_eq, _signed_rows(d_ineq))
 
     def _c1_angle_jacobian(self) -> Array:
         """(N 7, nx) C1's derivative of the angles at the samples by x: A1 ⊗ E scaled,
