@@ -652,3 +652,60 @@ def sphere_clearances(Q, items_m, items_p, tR, tp, r_g0, arm, shapes, gradient):
         for j in range(7):
             Gout[it, j] = nrm[0] * G[0, j] + nrm[1] * G[1, j] + nrm[2] * G[2, j]
     return D, Gout
+
+
+@njit(cache=True, nogil=True)
+def near_items(
+    Q, tR, tp, r_g0, arm, shapes, stride, rho, chain_shapes, parent_ptr, children, thr,
+    inflation, widen, taken,
+):  # fmt: skip
+    """(K, 2) the (configuration, chain pair) items, sorted, whose sphere-chain distance is
+    below ``thr`` [m] at a configuration within ``widen`` of theirs, the first configuration
+    excepted, and not ``taken`` (M, P) bool.
+
+    A chain's sphere stands out of the capsule it covers by at most ``inflation`` [m], so only
+    the pairs whose exact pair (``shapes``, the exact model's) is below thr + inflation
+    (:func:`clearances_below`) are worth a sphere distance: the children ``children[
+    parent_ptr[e]:parent_ptr[e + 1]]`` of exact pair e. Q (M, 7) real; the rest as in
+    :func:`clearances_below` and :func:`sphere_clearances` (``chain_shapes``)."""
+    M = Q.shape[0]
+    P = taken.shape[1]
+    cut = thr + inflation
+    De = clearances_below(Q, tR, tp, r_g0, arm, shapes, stride, rho, cut)
+    E = De.shape[1]
+    count = 0
+    for m in range(M):
+        for e in range(E):
+            if De[m, e] < cut:
+                count += parent_ptr[e + 1] - parent_ptr[e]
+    cand_m = np.empty(count, np.int64)
+    cand_p = np.empty(count, np.int64)
+    k = 0
+    for m in range(M):
+        for e in range(E):
+            if De[m, e] < cut:
+                for c in range(parent_ptr[e], parent_ptr[e + 1]):
+                    cand_m[k] = m
+                    cand_p[k] = children[c]
+                    k += 1
+    D = sphere_clearances(Q, cand_m, cand_p, tR, tp, r_g0, arm, chain_shapes, False)[0]
+    wide = np.zeros((M, P), np.bool_)
+    for i in range(count):
+        if D[i] < thr:
+            m = cand_m[i]
+            for j in range(max(m - widen, 1), min(m + widen, M - 1) + 1):
+                wide[j, cand_p[i]] = True
+    n_out = 0
+    for m in range(M):
+        for p in range(P):
+            if wide[m, p] and not taken[m, p]:
+                n_out += 1
+    out = np.empty((n_out, 2), np.int64)
+    k = 0
+    for m in range(M):
+        for p in range(P):
+            if wide[m, p] and not taken[m, p]:
+                out[k, 0] = m
+                out[k, 1] = p
+                k += 1
+    return out
