@@ -47,6 +47,9 @@ from dmc.target import GRASPING_LINKS, TargetBody
 Array = NDArray
 TARGET_FRAME = 8  # kernel frame index of the target (0 base, 1..7 arm links)
 CHAIN_INFLATION = 0.002  # [m] how much a sphere chain may stand out of the capsule it covers
+#: every ANCHOR_STRIDE-th sample of a motion, every pair is evaluated when screening what comes
+#: near (``distances_below``, ``items_near``); between them only what the motion could bring near
+ANCHOR_STRIDE = 10
 GROUPS = ("base", "self", "target")
 SHARED_ITEMS = 1024  # items of sphere_distances from which half go to the helper thread
 
@@ -287,7 +290,7 @@ def distances_below(
     p_inertial_target: Array,
     r_g0: Array,
     threshold: float,
-    stride: int = 10,
+    stride: int = ANCHOR_STRIDE,
 ) -> Array:
     """:func:`signed_distances` (N, P) [m] along a motion (arm angles (N, 7) [rad], target
     poses (N, 3, 3), (N, 3) [m]) wherever a distance may be below ``threshold`` [m], and +inf
@@ -327,7 +330,7 @@ def items_near(
     if taken is None:
         taken = np.zeros((len(motion[0]), chains.n_pairs), dtype=bool)
     return _distance_kernels.near_items(  # type: ignore[call-arg]  # numba's stub
-        *motion, 10, frame_radii(exact), chain_shapes, ptr, order.astype(np.int64),
+        *motion, ANCHOR_STRIDE, frame_radii(exact), chain_shapes, ptr, order.astype(np.int64),
         float(threshold), CHAIN_INFLATION, int(widen), np.ascontiguousarray(taken, dtype=bool),
     )  # fmt: skip
 
