@@ -278,20 +278,14 @@ class Problem:
         problem's own grids (``t``, ``t_opt``) are looked up by identity, without hashing them:
         every evaluation asks for them."""
         if t is self.t or t is self.t_opt:
-            key = ("basis", id(t))
-            hit = self._basis_memo.get(key)
-            if hit is None or hit[0] is not t:
-                hit = (t, self.basis.design(t))
-                self._basis_memo[key] = hit
-            return hit[1]
+            return self._for_grid("basis", t, self.basis.design)
         return self.basis.design(t)
 
     def _rk4_grid(self, t: Array) -> RK4Grid:
         """The constants of RK4 on grid t (N + 1,) [s] (kept for the grid object: the hot paths
         ask for the optimizer's and output grids at every evaluation)."""
-        key = ("rk4 grid", id(t))
-        hit = self._basis_memo.get(key)
-        if hit is None or hit[0] is not t:
+
+        def make(t: Array) -> RK4Grid:
             h = np.diff(t)
             B_st = self._basis_at(_stage_times(t))[0]
             B_t = self._basis_at(t)[0]
@@ -302,7 +296,17 @@ class Problem:
             )  # fmt: skip
             for a in grid:
                 a.flags.writeable = False  # shared by every evaluation of the problem
-            hit = (t, grid)
+            return grid
+
+        return self._for_grid("rk4 grid", t, make)
+
+    def _for_grid(self, name: str, t: Array, make):
+        """``make(t)``, kept for the grid object t itself (looked up by identity, without
+        hashing t: the hot paths ask for the problem's grids at every evaluation)."""
+        key = (name, id(t))
+        hit = self._basis_memo.get(key)
+        if hit is None or hit[0] is not t:  # (a new array may reuse a freed one's id)
+            hit = (t, make(t))
             self._basis_memo[key] = hit
         return hit[1]
 
