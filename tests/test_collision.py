@@ -479,6 +479,65 @@ def test_screening_prefilter_keeps_every_near_item(model, case, rng):
         assert np.array_equal(screen_items(prob, x), np.argwhere(wide))
 
 
+def test_a_motion_that_runs_into_an_unconstrained_pair_is_screened_again(model):
+    """``items_run_into``: the paper's C2 start passes through the chaser's body. With only
+    half of its near items constrained, the pairs it runs into are found: the items returned
+    are those within the screen (every sphere pair at every sample, widened), and one of the
+    items the problem lacked is short of the clearance by the same distances. With every near
+    item constrained there is nothing to add (None)."""
+    from dmc.planner.problem import build_problem
+    from dmc.planner.screening import SCREEN_SAMPLES, items_run_into
+
+    prob = build_problem(model, PAPER_SCENARIO.with_(case="C2"))
+    x = prob.x0
+    D = prob.chain_distances(prob.q_opt(x), prob.t_opt)  # (samples, pairs), every pair
+    near = D < prob.scenario.clearance + prob.screen_m
+    wide = near.copy()
+    for s in range(1, SCREEN_SAMPLES + 1):
+        wide[s:] |= near[:-s]
+        wide[:-s] |= near[s:]
+    wide[0] = False
+    every = np.argwhere(wide)
+    assert np.array_equal(prob.active_items, every)  # the start's own screen
+    into = np.argwhere(D < prob.scenario.clearance)
+    assert len(into)  # the straight start runs into the body
+    held = every[::2]  # half of them, and not one of those it runs into
+    held = held[~(held[:, None, :] == into[None, :, :]).all(-1).any(1)]
+    prob.active_items = np.ascontiguousarray(held)
+    items = items_run_into(prob, x)
+    assert items is not None and np.array_equal(items, every)
+    prob.active_items = every
+    assert items_run_into(prob, x) is None
+
+
+def test_a_cold_run_that_runs_into_a_pair_goes_on_with_it_constrained(variant_models, monkeypatch):
+    """short_arm_tilted's own C2 from the straight start: near feasibility its motion runs
+    into pairs the start's screen did not hold; the run goes on from that iterate with them
+    constrained (SCREEN_AT) instead of converging through them and climbing out in a second
+    run (measured: 36 iterations instead of 34 + 36, the same 1.43 m path). The plan keeps
+    the clearance, checked by the exact shapes at the converged motion's dense samples."""
+    import importlib
+
+    from dmc.chaser_variants import VARIANTS, variant_scenario
+
+    solve_module = importlib.import_module("dmc.planner.solve")
+    found: list = []
+    real = solve_module.items_run_into
+
+    def spy(prob, x):
+        out = real(prob, x)
+        found.append(out is not None)
+        return out
+
+    monkeypatch.setattr(solve_module, "items_run_into", spy)
+    v = next(v for v in VARIANTS if v.name == "short_arm_tilted")
+    model = variant_models[v.name]
+    res = plan(model, variant_scenario(model, v.q0_deg).with_(case="C2"))
+    assert True in found  # a run screened near feasibility ran into pairs there
+    assert res.metrics.min_clearance_m >= res.scenario.clearance - 5e-4
+    assert res.metrics.final_position_error_m < 1e-3
+
+
 @pytest.mark.parametrize("screen_m", (0.1, 0.0))
 def test_the_clear_reach_search_keeps_every_pair_apart(model, screen_m, monkeypatch):
     """The reaching configuration the guess heads to keeps the clearance on every pair, by the
@@ -530,25 +589,28 @@ def test_c4_plans_near_the_limit_of_the_clearance_where_it_answered_no_plan(mode
 def test_a_request_the_spheres_leave_without_a_plan_is_planned_on_the_exact_shapes(
     variant_models, tmp_path
 ):
-    """short_arm_tilted's C2 1.9 cm from its own grasp point: from the case's initial guess,
-    the flyable C1 plan's path and the guess with the wider screen the runs end with no plan.
+    """corner_mount's C2 2.0 cm from its own grasp point: from the case's initial guess, the
+    flyable C1 plan's path and the guess with the wider screen the runs end with no plan.
     With the clearance kept on the exact shapes only (the optimizer's sphere chains, which
-    stand out of them by up to CHAIN_INFLATION, given that much less), from the case's
-    initial guess, it plans (measured: 2.6 s in all; the plan keeps 5.04 cm of the 5 cm on the
-    exact shapes). Such requests move when the planner changes: the paper's C2 at (1.7851,
-    -1.7904, 1.6878) was one until the sphere chains were made tighter (2 mm instead of 5 mm),
-    with which its own start plans it. The plan, checked from the exported CSV alone: coal on
-    the description's own collision elements, placed by Pinocchio, keeps the margin (less
-    1 mm); the end effector at t_f from the joint angles and the fixed centre of mass; the
-    limits (7), (8)."""
+    stand out of them by up to CHAIN_INFLATION, given that much less), from the closest
+    iterate so far, it plans (measured: 2.2 s in all). Such requests move when the planner
+    changes (this one is a draw of ``bench_geometries.py --nearby 11 --seed 11``, its
+    coordinates to the last bit: rounded to 1e-6 m, the flyable path's start plans it): the
+    paper's C2 at (1.7851, -1.7904, 1.6878) was one until the sphere chains were made tighter
+    (2 mm instead of 5 mm), short_arm_tilted's (0.5197, -1.2745, 2.1693) until a cold run's
+    motion was screened again near feasibility. The plan, checked from the exported CSV
+    alone: coal on the description's own collision elements, placed by Pinocchio, keeps the
+    margin (less 1 mm); the end effector at t_f from the joint angles and the fixed centre
+    of mass; the limits (7), (8)."""
     from dmc.chaser_variants import VARIANTS, variant_scenario
     from dmc.planner.chain import TIGHT
 
-    v = next(v for v in VARIANTS if v.name == "short_arm_tilted")
+    v = next(v for v in VARIANTS if v.name == "corner_mount")
     model = variant_models[v.name]
-    s = variant_scenario(model, v.q0_deg).with_(case="C2", target=(0.5197, -1.2745, 2.1693))
+    target = (3.22432158378016, -0.9221855766359007, 2.2684952925393262)
+    s = variant_scenario(model, v.q0_deg).with_(case="C2", target=target)
     res = plan(model, s)
-    assert f"by {TIGHT}, from the case's initial guess (none found from the case's initial" in (
+    assert f"by {TIGHT}, from the closest plan so far (none found from the case's initial" in (
         res.report.message
     )
     assert_flyable_from_csv(model, res, tmp_path / "exact_shapes.csv", urdf=model.urdf_path)
@@ -571,12 +633,13 @@ def test_a_request_on_another_grid_is_planned_from_the_default_grids_plan(model,
 
 
 def test_a_request_the_other_starts_miss_is_planned_with_a_wider_screen(variant_models, tmp_path):
-    """short_arm_tilted's C2 3.2 cm from its own grasp point: from the case's initial guess and
+    """short_arm_tilted's C2 4.0 cm from its own grasp point: from the case's initial guess and
     from the flyable C1 plan's path the run ends with no plan; constraining from the start
-    every pair that comes within 10 cm plans it (2.7 s in all, measured; the request of this
+    every pair that comes within 10 cm plans it (1.2 s in all, measured; the request of this
     test moves when the optimizer changes: (0.515, -1.315, 2.153) was one until the sphere
     chains were made tighter, (0.5066, -1.2970, 2.1682) until the Hessian's changes for flat
-    valleys, where the other starts had wandered into pairs they were not constraining). The
+    valleys, where the other starts had wandered into pairs they were not constraining,
+    (0.5165, -1.2604, 2.1712) until a cold run's motion was screened again near feasibility). The
     plan, checked from the exported CSV alone: coal on the description's own collision
     elements, placed by Pinocchio, keeps the margin (less 1 mm); the end effector at t_f from
     the joint angles and the fixed centre of mass; the limits (7), (8)."""
@@ -585,7 +648,7 @@ def test_a_request_the_other_starts_miss_is_planned_with_a_wider_screen(variant_
 
     v = next(v for v in VARIANTS if v.name == "short_arm_tilted")
     model = variant_models[v.name]
-    s = variant_scenario(model, v.q0_deg).with_(case="C2", target=(0.5165, -1.2604, 2.1712))
+    s = variant_scenario(model, v.q0_deg).with_(case="C2", target=(0.5044, -1.3158, 2.2084))
     res = plan(model, s)
     assert f"by {WIDE} (none found from the case's initial guess" in res.report.message
     assert_flyable_from_csv(model, res, tmp_path / "wide.csv", urdf=model.urdf_path)

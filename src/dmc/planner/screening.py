@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from dmc.collision import items_near
+from dmc.collision import items_near, sphere_distances
 
 if TYPE_CHECKING:
     from dmc.planner.problem import Problem
@@ -61,3 +61,26 @@ def screen_items(prob: Problem, x: Array, keep: Array | None = None) -> Array:
     if keep is not None and len(keep):
         items = np.unique(np.vstack([items, keep]), axis=0)
     return np.ascontiguousarray(items, dtype=np.int64)
+
+
+def items_run_into(prob: Problem, x: Array) -> Array | None:
+    """The items to constrain when the motion of x runs into a pair the problem does not
+    constrain: :func:`screen_items` along it, joined with ``prob.active_items``, if at one
+    of the items that adds the sphere chains are short of the clearance (plus
+    ``prob.clearance_pad``); None when none is (the items it adds are only near)."""
+    items = screen_items(prob, x, prob.active_items)
+    held = prob.active_items
+    if len(held):
+        width = int(max(items[:, 1].max(), held[:, 1].max())) + 1
+        items_key, held_key = items[:, 0] * width + items[:, 1], held[:, 0] * width + held[:, 1]
+        new = np.ascontiguousarray(items[~np.isin(items_key, held_key)])
+    else:
+        new = items
+    if not len(new):
+        return None
+    R_t, p_t = prob.target_poses(prob.t_opt)
+    D, _ = sphere_distances(
+        prob.chains, prob.model, prob.q_opt(x), new, R_t, p_t, prob.r_g0, gradient=False
+    )
+    short = float(D.min()) < prob.scenario.clearance + prob.clearance_pad
+    return items if short else None

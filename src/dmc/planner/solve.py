@@ -41,7 +41,7 @@ from dmc.metrics import Metrics, plan_metrics
 from dmc.planner.acceptance import CLEARANCE_TOL, check_feasible, motion_clearance
 from dmc.planner.problem import Evaluation, Problem
 from dmc.planner.scenario import Scenario
-from dmc.planner.screening import limit_thresholds, screen_items, screen_limits
+from dmc.planner.screening import items_run_into, limit_thresholds, screen_items, screen_limits
 from dmc.planner.sqp import run_scipy_slsqp, run_sqp
 from dmc.trajectory import Trajectory
 
@@ -100,6 +100,24 @@ TIGHT_REACH = (
 #: while it took 92 s of the fuzz's 171 s: its NNLS runs over every row (a "no plan" for C4 on
 #: corner_mount, 57 s, spent 47 s in it). ``solve(optimizer="scipy-slsqp")`` still runs it.
 OPTIMIZERS = ("sqp", "scipy-slsqp")
+#: A cold run that starts further off than UNCONVERGED (C2-C4's straight start passes through
+#: the chaser's body) ends far from the motion its clearance items were screened on (the
+#: items' distances change by a median of 0.36 m over the paper's C2). At its first iterate
+#: within SCREEN_AT of every sampled row, the motion is screened again
+#: (:func:`dmc.planner.screening.items_run_into`); if it runs into a pair at a sample that no
+#: row holds, the run stops there and goes on from that iterate, with its Hessian, with the
+#: pairs it came near constrained: once per solve, and not in warm re-solves (they start near
+#: their plan) nor previews. Before, such a run converged through the pair, the dense check
+#: found it, and a second run climbed out of it: short_arm_tilted's own C2 took 34
+#: iterations to a 0.82 m path through link and body, then 36 more to 1.43 m; it now takes 36
+#: in all (screened at its 10th iterate), to 1.43 m. A screen costs ~1.5 ms; runs that meet no
+#: such pair are unchanged. Measured on C2 at the four chasers' own grasp points and 11 within
+#: 2 cm of each (``bench_geometries.py --cases C2 --repeats 1 --nearby 11 --seed 5``, back to
+#: back): 5,997 -> 5,184 iterations, 44 of 44 planned either way; 3e-2 and 1e-2 gave 5,424 and
+#: 5,580. Stopping wherever the screen adds items (near ones too, not only those run into)
+#: also restarted runs that had no need: long_arm's own 94 -> 107 iterations. The run that
+#: goes on does not count as one of MAX_ROUNDS.
+SCREEN_AT = 3e-3
 
 
 _F = TypeVar("_F", bound=Callable)
@@ -354,6 +372,12 @@ def _solve_on_grid(
     stopped = [False]
 
     best: list = [None, np.inf]  # the shortest iterate of this run that kept every row
+    rescreen = [  # screen the run's motion again once it comes near feasibility (SCREEN_AT)
+        problem.scenario.avoid_collisions
+        and not (warm_started or until_feasible)
+        and _sampled_violation(problem.evaluate(problem.x0)) > UNCONVERGED
+    ]
+    rescreened = [False]
 
     def cb(xk: NDArray) -> None:
         it[0] += 1
@@ -364,6 +388,14 @@ def _solve_on_grid(
             )
             if go is False:
                 raise CancelledError("solve cancelled")
+        if rescreen[0] and _sampled_violation(ev) <= SCREEN_AT:
+            rescreen[0] = False
+            items = items_run_into(problem, xk)
+            if items is not None:  # go on from xk with the pairs it runs into constrained
+                problem.active_items = items
+                problem.reset()
+                rescreened[0] = True
+                raise StopIteration
         if _sampled_violation(ev) <= PREVIEW_TOL:
             if ev.objective < best[1]:
                 best[:] = [np.array(xk, dtype=float), ev.objective]
@@ -390,7 +422,9 @@ def _solve_on_grid(
     x = np.asarray(problem.x0, dtype=float)
     hessian0, h = hessian, hessian
     nit = nfev = njev = 0
-    for _ in range(MAX_ROUNDS):
+    rounds = 0
+    while rounds < MAX_ROUNDS:
+        rounds += 1
         stopped[0] = False
         best[:] = [None, np.inf]
         ev0 = problem.evaluate(x)
@@ -401,6 +435,9 @@ def _solve_on_grid(
         )  # fmt: skip
         x, h = res.x, res.hessian  # a re-run goes on with the curvature learnt so far
         nit, nfev, njev = nit + res.nit, nfev + res.nfev, njev + res.njev
+        if rescreened[0]:  # the run stopped for the pairs it ran into: on, from where it was
+            rescreened[0], rounds = False, rounds - 1
+            continue
         dense, traj = _checked_motion(problem, x)
         ev_x = problem.evaluate(x)
         if _violation(ev_x.eq, ev_x.ineq) > UNCONVERGED:
