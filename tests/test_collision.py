@@ -480,11 +480,11 @@ def test_screening_prefilter_keeps_every_near_item(model, case, rng):
 
 
 def test_a_motion_that_runs_into_an_unconstrained_pair_is_screened_again(model):
-    """``items_run_into``: the paper's C2 start passes through the chaser's body. With only
-    half of its near items constrained, the pairs it runs into are found: the items returned
-    are those within the screen (every sphere pair at every sample, widened), and one of the
-    items the problem lacked is short of the clearance by the same distances. With every near
-    item constrained there is nothing to add (None)."""
+    """``items_run_into``: the paper's C2 start passes through the chaser's body. Computed
+    here from every sphere pair at every sample: the items within the screen (widened), and
+    those short of the clearance. With half of the near items constrained, and none of those
+    short of it, the items returned are every near item; with every near item constrained
+    there is nothing to add (None)."""
     from dmc.planner.problem import build_problem
     from dmc.planner.screening import SCREEN_SAMPLES, items_run_into
 

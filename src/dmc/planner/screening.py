@@ -65,9 +65,9 @@ def screen_items(prob: Problem, x: Array, keep: Array | None = None) -> Array:
 
 def items_run_into(prob: Problem, x: Array) -> Array | None:
     """The items to constrain when the motion of x runs into a pair the problem does not
-    constrain: :func:`screen_items` along it, joined with ``prob.active_items``, if at one
-    of the items that adds the sphere chains are short of the clearance (plus
-    ``prob.clearance_pad``); None when none is (the items it adds are only near)."""
+    constrain: :func:`screen_items` along it, joined with ``prob.active_items``, if the sphere
+    chains are short of the clearance (plus ``prob.clearance_pad``) at one of the items that
+    adds; None when they are not (the items it adds are only near)."""
     items = screen_items(prob, x, prob.active_items)
     held = prob.active_items
     if len(held):

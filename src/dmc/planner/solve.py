@@ -112,11 +112,12 @@ OPTIMIZERS = ("sqp", "scipy-slsqp")
 #: iterations to a 0.82 m path through link and body, then 36 more to 1.43 m; it now takes 36
 #: in all (screened at its 10th iterate), to 1.43 m. A screen costs ~1.5 ms; runs that meet no
 #: such pair are unchanged. Measured on C2 at the four chasers' own grasp points and 11 within
-#: 2 cm of each (``bench_geometries.py --cases C2 --repeats 1 --nearby 11 --seed 5``, back to
-#: back): 5,997 -> 5,184 iterations, 44 of 44 planned either way; 3e-2 and 1e-2 gave 5,424 and
-#: 5,580. Stopping wherever the screen adds items (near ones too, not only those run into)
-#: also restarted runs that had no need: long_arm's own 94 -> 107 iterations. The run that
-#: goes on does not count as one of MAX_ROUNDS.
+#: 2 cm of each (``bench_geometries.py --cases C2 --repeats 1 --nearby 11``, back to back):
+#: 5,997 -> 5,207 iterations with ``--seed 5``, 5,064 -> 3,899 with ``--seed 11``, 44 of 44
+#: planned either way. An earlier form (whose restart counted as one of MAX_ROUNDS; the run
+#: that goes on now does not) took 5,184 at 3e-3, 5,580 at 1e-2 and 5,424 at 3e-2 with seed 5.
+#: Stopping wherever the screen adds items (near ones too, not only those run into) also
+#: restarted runs that had no need: long_arm's own 94 -> 107 iterations.
 SCREEN_AT = 3e-3
 
 
