@@ -314,11 +314,13 @@ def items_near(
     r_g0: Array,
     threshold: float,
     widen: int,
+    taken: Array | None = None,
 ) -> Array:
     """(K, 2) sorted (configuration, pair) items of the sphere-chain model ``chains`` whose
     distance is below ``threshold`` [m] at a configuration within ``widen`` of theirs (the
     first configuration excepted) along a motion (arm angles (N, 7) [rad], target poses (N, 3,
-    3), (N, 3) [m]). The exact model ``exact``, of
+    3), (N, 3) [m]), leaving out the items ``taken`` (I, 2) (configuration, pair), if given.
+    The exact model ``exact``, of
     which ``chains`` covers the capsules, picks the pairs worth a sphere distance
     (``_distance_kernels.near_items``)."""
     motion = _motion(exact, model, q_arm, R_inertial_target, p_inertial_target, r_g0)
@@ -326,10 +328,12 @@ def items_near(
     order = np.argsort(chains.pair_parent, kind="stable")
     ptr = np.zeros(exact.n_pairs + 1, dtype=np.int64)
     np.cumsum(np.bincount(chains.pair_parent, minlength=exact.n_pairs), out=ptr[1:])
-    none_taken = np.zeros((len(motion[0]), chains.n_pairs), dtype=bool)
+    mask = np.zeros((len(motion[0]), chains.n_pairs), dtype=bool)
+    if taken is not None and len(taken):
+        mask[taken[:, 0], taken[:, 1]] = True
     return _distance_kernels.near_items(  # type: ignore[call-arg]  # numba's stub
         *motion, ANCHOR_STRIDE, frame_radii(exact), chain_shapes, ptr, order.astype(np.int64),
-        float(threshold), CHAIN_INFLATION, int(widen), none_taken,
+        float(threshold), CHAIN_INFLATION, int(widen), mask,
     )  # fmt: skip
 
 

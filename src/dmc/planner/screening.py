@@ -52,15 +52,7 @@ def screen_items(prob: Problem, x: Array, keep: Array | None = None) -> Array:
     where the capsule's exact one is below it + CHAIN_INFLATION: the cheaper exact model
     picks the items worth a sphere distance (``dmc.collision.items_near``, one compiled pass:
     1.4-2.4x faster than the numpy steps it replaced, the same items)."""
-    t, q = prob.t_opt, prob.q_opt(x)
-    R_t, p_t = prob.target_poses(t)
-    thr = prob.scenario.clearance + prob.screen_m
-    items = items_near(
-        prob.chains, prob.collision, prob.model, q, R_t, p_t, prob.r_g0, thr, SCREEN_SAMPLES
-    )
-    if keep is not None and len(keep):
-        items = np.unique(np.vstack([items, keep]), axis=0)
-    return np.ascontiguousarray(items, dtype=np.int64)
+    return _joined(prob, _near(prob, prob.q_opt(x)), keep)
 
 
 def items_run_into(prob: Problem, x: Array) -> Array | None:
@@ -68,19 +60,33 @@ def items_run_into(prob: Problem, x: Array) -> Array | None:
     constrain: :func:`screen_items` along it, joined with ``prob.active_items``, if the sphere
     chains are short of the clearance (plus ``prob.clearance_pad``) at one of the items that
     adds; None when they are not (the items it adds are only near)."""
-    items = screen_items(prob, x, prob.active_items)
-    held = prob.active_items
-    if len(held):
-        width = int(max(items[:, 1].max(), held[:, 1].max())) + 1
-        items_key, held_key = items[:, 0] * width + items[:, 1], held[:, 0] * width + held[:, 1]
-        new = np.ascontiguousarray(items[~np.isin(items_key, held_key)])
-    else:
-        new = items
+    q, held = prob.q_opt(x), prob.active_items
+    new = _near(prob, q, held)
     if not len(new):
         return None
     R_t, p_t = prob.target_poses(prob.t_opt)
-    D, _ = sphere_distances(
-        prob.chains, prob.model, prob.q_opt(x), new, R_t, p_t, prob.r_g0, gradient=False
-    )
+    D, _ = sphere_distances(prob.chains, prob.model, q, new, R_t, p_t, prob.r_g0, gradient=False)
     short = float(D.min()) < prob.scenario.clearance + prob.clearance_pad
-    return items if short else None
+    return _joined(prob, new, held) if short else None
+
+
+def _near(prob: Problem, q: Array, taken: Array | None = None) -> Array:
+    """The screen's items along arm angles q (N, 7) on the optimizer grid, less ``taken``."""
+    R_t, p_t = prob.target_poses(prob.t_opt)
+    thr = prob.scenario.clearance + prob.screen_m
+    return items_near(
+        prob.chains, prob.collision, prob.model, q, R_t, p_t, prob.r_g0, thr, SCREEN_SAMPLES,
+        taken,
+    )  # fmt: skip
+
+
+def _joined(prob: Problem, items: Array, keep: Array | None) -> Array:
+    """``items`` and ``keep`` (if given) (I, 2) (sample, chain pair), sorted and without
+    repeats, as contiguous int64 (a mask over the samples and pairs: np.unique(axis=0) of
+    ~7,000 rows took 3-4 ms)."""
+    if keep is None or not len(keep):
+        return np.ascontiguousarray(items, dtype=np.int64)
+    mask = np.zeros((len(prob.t_opt), prob.chains.n_pairs), dtype=bool)
+    mask[items[:, 0], items[:, 1]] = True
+    mask[keep[:, 0], keep[:, 1]] = True
+    return np.ascontiguousarray(np.argwhere(mask), dtype=np.int64)

@@ -425,7 +425,6 @@ def _solve_on_grid(
     nit = nfev = njev = 0
     rounds = 0
     while rounds < MAX_ROUNDS:
-        rounds += 1
         stopped[0] = False
         best[:] = [None, np.inf]
         ev0 = problem.evaluate(x)
@@ -437,8 +436,9 @@ def _solve_on_grid(
         x, h = res.x, res.hessian  # a re-run goes on with the curvature learnt so far
         nit, nfev, njev = nit + res.nit, nfev + res.nfev, njev + res.njev
         if rescreened[0]:  # the run stopped for the pairs it ran into: on, from where it was
-            rescreened[0], rounds = False, rounds - 1
+            rescreened[0] = False
             continue
+        rounds += 1
         dense, traj = _checked_motion(problem, x)
         ev_x = problem.evaluate(x)
         if _violation(ev_x.eq, ev_x.ineq) > UNCONVERGED:
